@@ -1,0 +1,139 @@
+//! A collated batch of samples as flat host arrays, ready to become tensors.
+
+use crate::action_layout::UNIFIED_DIM;
+use crate::error::{CoreError, Result};
+use crate::gaze::ImageSize;
+use crate::sample::Sample;
+
+/// `B` samples with equal image size and horizon, stacked row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Batch {
+    /// Number of samples B.
+    pub size: usize,
+    /// Action horizon H.
+    pub horizon: usize,
+    pub image_size: ImageSize,
+    /// `[B, 3, height, width]` in [-1, 1].
+    pub images: Vec<f32>,
+    pub instructions: Vec<String>,
+    pub embodiments: Vec<String>,
+    /// `[B, 48]`.
+    pub states: Vec<f32>,
+    /// `[B, H, 48]`.
+    pub actions: Vec<f32>,
+    /// `[B, H, 48]`, 1.0 where the action loss counts (action mask and hand masks).
+    pub action_loss_mask: Vec<f32>,
+    /// `[B, 2]` gaze points in pixels (x, y).
+    pub gaze: Vec<f32>,
+    /// `[B]`, 1.0 where the gaze label is valid.
+    pub gaze_mask: Vec<f32>,
+}
+
+impl Batch {
+    /// Stacks samples. Errors on an empty slice, an invalid sample, or samples whose image
+    /// size or horizon differ from the first one's.
+    pub fn collate(samples: &[Sample]) -> Result<Batch> {
+        let Some(first) = samples.first() else {
+            return Err(CoreError::invalid("cannot collate an empty batch"));
+        };
+        let (image_size, horizon) = (first.image.size(), first.horizon());
+        let b = samples.len();
+        let mut batch = Batch {
+            size: b,
+            horizon,
+            image_size,
+            images: Vec::with_capacity(
+                b * 3 * image_size.width as usize * image_size.height as usize,
+            ),
+            instructions: Vec::with_capacity(b),
+            embodiments: Vec::with_capacity(b),
+            states: Vec::with_capacity(b * UNIFIED_DIM),
+            actions: Vec::with_capacity(b * horizon * UNIFIED_DIM),
+            action_loss_mask: Vec::with_capacity(b * horizon * UNIFIED_DIM),
+            gaze: Vec::with_capacity(b * 2),
+            gaze_mask: Vec::with_capacity(b),
+        };
+        for (i, s) in samples.iter().enumerate() {
+            s.validate()
+                .map_err(|e| CoreError::invalid(format!("sample {i} of the batch: {e}")))?;
+            if s.image.size() != image_size || s.horizon() != horizon {
+                return Err(CoreError::invalid(format!(
+                    "sample {i} has image {}x{} and horizon {}, but sample 0 has {}x{} and {}",
+                    s.image.size().width,
+                    s.image.size().height,
+                    s.horizon(),
+                    image_size.width,
+                    image_size.height,
+                    horizon
+                )));
+            }
+            batch.images.extend(s.image.to_chw_signed());
+            batch.instructions.push(s.instruction.clone());
+            batch.embodiments.push(s.embodiment.clone());
+            batch.states.extend_from_slice(&s.state);
+            for (step, action) in s.actions.iter().enumerate() {
+                batch.actions.extend_from_slice(action);
+                batch
+                    .action_loss_mask
+                    .extend(s.loss_mask(step).as_weights());
+            }
+            batch.gaze.extend([s.gaze.point.x, s.gaze.point.y]);
+            batch.gaze_mask.push(if s.gaze.valid { 1.0 } else { 0.0 });
+        }
+        Ok(batch)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::action_layout::{ActionMask, HandMask};
+    use crate::gaze::{GazeLabel, GazePoint};
+    use crate::image::Image;
+
+    fn sample(horizon: usize, hands: HandMask, gaze: GazeLabel) -> Sample {
+        Sample {
+            image: Image::black(ImageSize::new(4, 2).unwrap()),
+            instruction: "put the red cube on the plate".into(),
+            embodiment: "human_hands".into(),
+            state: [0.5; UNIFIED_DIM],
+            actions: vec![[1.0; UNIFIED_DIM]; horizon],
+            action_mask: ActionMask::ALL,
+            hand_masks: vec![hands; horizon],
+            gaze,
+        }
+    }
+
+    #[test]
+    fn collate_stacks_and_masks() {
+        let left_only = HandMask {
+            left: true,
+            right: false,
+        };
+        let a = sample(
+            3,
+            HandMask::BOTH,
+            GazeLabel::valid(GazePoint::new(1.0, 2.0)),
+        );
+        let b = sample(3, left_only, GazeLabel::MISSING);
+        let batch = Batch::collate(&[a, b]).unwrap();
+        assert_eq!(batch.images.len(), 2 * 3 * 8);
+        assert_eq!(batch.actions.len(), 2 * 3 * UNIFIED_DIM);
+        assert_eq!(batch.gaze, vec![1.0, 2.0, 0.0, 0.0]);
+        assert_eq!(batch.gaze_mask, vec![1.0, 0.0]);
+        let second: f32 = batch.action_loss_mask[3 * UNIFIED_DIM..].iter().sum();
+        assert_eq!(second, (3 * 24) as f32);
+    }
+
+    #[test]
+    fn collate_rejects_inconsistent_samples() {
+        let a = sample(3, HandMask::BOTH, GazeLabel::MISSING);
+        let b = sample(4, HandMask::BOTH, GazeLabel::MISSING);
+        let err = Batch::collate(&[a.clone(), b]).unwrap_err().to_string();
+        assert!(err.contains("sample 1"), "{err}");
+        assert!(Batch::collate(&[]).is_err());
+        let mut bad = a;
+        bad.hand_masks.pop();
+        assert!(Batch::collate(&[bad]).is_err());
+    }
+}

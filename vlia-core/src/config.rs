@@ -1,0 +1,547 @@
+//! Experiment configuration: serde types for every TOML section and their validation.
+//!
+//! Every section rejects unknown keys (`deny_unknown_fields`), so a misspelt key is an
+//! error, not a silently ignored setting. [`crate::config_load`] turns parse and
+//! validation problems into messages that name the file, the line and the key path.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::embodiment::LayoutKind;
+use crate::gaze_filter::GazeFilterConfig;
+use crate::normalization::NormMode;
+use crate::registry::Registry;
+
+/// One problem found in a config, located by its key path (`model.horizon`,
+/// `embodiments[1].name`). The loader adds line and column.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ConfigProblem {
+    pub key_path: String,
+    pub message: String,
+}
+
+impl ConfigProblem {
+    pub fn new(key_path: impl Into<String>, message: impl Into<String>) -> Self {
+        ConfigProblem {
+            key_path: key_path.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Config types that can check themselves beyond what their types already enforce.
+pub trait Validate {
+    /// Every problem found (empty when the config is valid).
+    fn validate(&self, registry: &Registry) -> Vec<ConfigProblem>;
+}
+
+/// A whole experiment: one `vlia train` / `vlia eval` run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    pub run: RunConfig,
+    #[serde(default)]
+    pub model: ModelConfig,
+    /// The embodiments the run trains on and evaluates; each must be registered.
+    #[serde(default = "default_embodiments")]
+    pub embodiments: Vec<EmbodimentSpec>,
+    #[serde(default)]
+    pub data: DataConfig,
+    #[serde(default)]
+    pub train: TrainConfig,
+    #[serde(default)]
+    pub eval: EvalConfig,
+}
+
+/// `[run]`: naming, seeding and output.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Name of the run; also the name of its output folder.
+    pub name: String,
+    /// Seed of the run's RNG; every random draw derives from it.
+    #[serde(default)]
+    pub seed: u64,
+    /// Folder under which `<name>/` is created.
+    #[serde(default = "default_output_dir")]
+    pub output_dir: PathBuf,
+}
+
+/// Model size presets.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ModelPreset {
+    /// For unit tests: a second or so per forward pass on one core.
+    #[serde(rename = "tiny")]
+    Tiny,
+    /// The embedded default (64x64 images).
+    #[default]
+    #[serde(rename = "small")]
+    Small,
+    /// PaliGemma-3B-224 sizes.
+    #[serde(rename = "paligemma-3b-224")]
+    PaliGemma3b224,
+}
+
+/// How the intention (gaze) is turned into tokens.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum IntentionHeadConfig {
+    /// Two tokens, x then y, each one of `bins` bins per axis.
+    AxisBins { bins: u32 },
+    /// One token naming a cell of a `bins` x `bins` grid.
+    GridBins { bins: u32 },
+    /// PaliGemma's `<locNNNN>` tokens (1024 bins per axis, y then x).
+    LocTokens,
+    /// No intention tokens (a pi0-like baseline).
+    None,
+}
+
+impl Default for IntentionHeadConfig {
+    fn default() -> Self {
+        IntentionHeadConfig::AxisBins { bins: 32 }
+    }
+}
+
+/// What conditions the action expert on samples without gaze labels (robot data).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobotIntention {
+    /// The model's own predicted intention tokens (no gradient through the choice).
+    #[default]
+    Predicted,
+    /// No intention tokens.
+    None,
+}
+
+/// `[model]`: architecture and losses.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    #[serde(default)]
+    pub preset: ModelPreset,
+    /// Action horizon H (steps per chunk).
+    #[serde(default = "default_horizon")]
+    pub horizon: usize,
+    /// Predict intention before acting at inference (chain of thought).
+    #[serde(default = "default_true")]
+    pub cot: bool,
+    /// Euler steps of the flow at inference.
+    #[serde(default = "default_euler_steps")]
+    pub euler_steps: usize,
+    #[serde(default = "default_lambda_action")]
+    pub lambda_action: f64,
+    #[serde(default = "default_lambda_intent")]
+    pub lambda_intent: f64,
+    /// Probability of hiding the intention tokens from the expert in a training sample.
+    #[serde(default)]
+    pub intention_dropout: f64,
+    #[serde(default)]
+    pub robot_intention: RobotIntention,
+    #[serde(default)]
+    pub intention_head: IntentionHeadConfig,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig {
+            preset: ModelPreset::default(),
+            horizon: default_horizon(),
+            cot: true,
+            euler_steps: default_euler_steps(),
+            lambda_action: default_lambda_action(),
+            lambda_intent: default_lambda_intent(),
+            intention_dropout: 0.0,
+            robot_intention: RobotIntention::default(),
+            intention_head: IntentionHeadConfig::default(),
+        }
+    }
+}
+
+/// `[[embodiments]]`: a registered body and its layout.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmbodimentSpec {
+    pub name: String,
+    #[serde(default)]
+    pub layout: LayoutKind,
+}
+
+/// `[data]`: processing and mixing.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    #[serde(default)]
+    pub normalization: NormMode,
+    /// Share of human samples in post-training batches (0.5 is the paper's 1:1).
+    #[serde(default = "default_human_fraction")]
+    pub human_fraction: f64,
+    /// Video frame rate that gaze streams are resampled to.
+    #[serde(default = "default_fps")]
+    pub fps: f64,
+    #[serde(default)]
+    pub gaze_filter: GazeFilterConfig,
+}
+
+impl Default for DataConfig {
+    fn default() -> Self {
+        DataConfig {
+            normalization: NormMode::default(),
+            human_fraction: default_human_fraction(),
+            fps: default_fps(),
+            gaze_filter: GazeFilterConfig::default(),
+        }
+    }
+}
+
+/// `[train]`: optimisation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    #[serde(default = "default_steps")]
+    pub steps: usize,
+    #[serde(default = "default_batch_size")]
+    pub batch_size: usize,
+    /// Peak learning rate after warm-up.
+    #[serde(default = "default_learning_rate")]
+    pub learning_rate: f64,
+    #[serde(default = "default_warmup_steps")]
+    pub warmup_steps: usize,
+    #[serde(default)]
+    pub weight_decay: f64,
+    /// Clip the *global* gradient norm to this value.
+    #[serde(default = "default_grad_clip_norm")]
+    pub grad_clip_norm: f64,
+    /// Decay of an exponential moving average of the weights; absent = no EMA.
+    #[serde(default)]
+    pub ema_decay: Option<f64>,
+    /// Steps at the start with the vision tower and VLM frozen (the paper's warm-up).
+    #[serde(default)]
+    pub frozen_backbone_steps: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            steps: default_steps(),
+            batch_size: default_batch_size(),
+            learning_rate: default_learning_rate(),
+            warmup_steps: default_warmup_steps(),
+            weight_decay: 0.0,
+            grad_clip_norm: default_grad_clip_norm(),
+            ema_decay: None,
+            frozen_backbone_steps: 0,
+        }
+    }
+}
+
+/// `[eval]`: closed-loop trial counts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// In-distribution trials (the paper: 20).
+    #[serde(default = "default_trials_id")]
+    pub trials_id: usize,
+    /// Trials per out-of-distribution split (the paper: 10).
+    #[serde(default = "default_trials_ood")]
+    pub trials_ood: usize,
+    /// Seed of the evaluation scenes, separate from the training seed so that every
+    /// variant faces the same trials.
+    #[serde(default = "default_eval_seed")]
+    pub seed: u64,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        EvalConfig {
+            trials_id: default_trials_id(),
+            trials_ood: default_trials_ood(),
+            seed: default_eval_seed(),
+        }
+    }
+}
+
+fn default_embodiments() -> Vec<EmbodimentSpec> {
+    vec![
+        EmbodimentSpec {
+            name: "human_hands".into(),
+            layout: LayoutKind::ZeroPad,
+        },
+        EmbodimentSpec {
+            name: "aloha".into(),
+            layout: LayoutKind::ZeroPad,
+        },
+    ]
+}
+fn default_output_dir() -> PathBuf {
+    PathBuf::from("runs")
+}
+fn default_true() -> bool {
+    true
+}
+fn default_horizon() -> usize {
+    16
+}
+fn default_euler_steps() -> usize {
+    10
+}
+fn default_lambda_action() -> f64 {
+    1.0
+}
+fn default_lambda_intent() -> f64 {
+    0.1
+}
+fn default_human_fraction() -> f64 {
+    0.5
+}
+fn default_fps() -> f64 {
+    crate::gaze_resample::DEFAULT_FPS
+}
+fn default_steps() -> usize {
+    2000
+}
+fn default_batch_size() -> usize {
+    32
+}
+fn default_learning_rate() -> f64 {
+    1e-4
+}
+fn default_warmup_steps() -> usize {
+    100
+}
+fn default_grad_clip_norm() -> f64 {
+    1.0
+}
+fn default_trials_id() -> usize {
+    20
+}
+fn default_trials_ood() -> usize {
+    10
+}
+fn default_eval_seed() -> u64 {
+    1000
+}
+
+/// Collects problems with a key-path prefix.
+struct Checker<'a> {
+    prefix: &'a str,
+    problems: &'a mut Vec<ConfigProblem>,
+}
+
+impl Checker<'_> {
+    fn check(&mut self, ok: bool, key: &str, message: impl FnOnce() -> String) {
+        if !ok {
+            let path = if self.prefix.is_empty() {
+                key.to_string()
+            } else {
+                format!("{}.{key}", self.prefix)
+            };
+            self.problems.push(ConfigProblem::new(path, message()));
+        }
+    }
+
+    fn at_least(&mut self, key: &str, value: usize, min: usize) {
+        self.check(value >= min, key, || {
+            format!("must be at least {min}, got {value}")
+        });
+    }
+
+    fn in_range(&mut self, key: &str, value: f64, lo: f64, hi: f64) {
+        self.check(value.is_finite() && value >= lo && value <= hi, key, || {
+            format!("must be in [{lo}, {hi}], got {value}")
+        });
+    }
+
+    fn positive(&mut self, key: &str, value: f64) {
+        self.check(value.is_finite() && value > 0.0, key, || {
+            format!("must be a positive number, got {value}")
+        });
+    }
+}
+
+impl Validate for ExperimentConfig {
+    fn validate(&self, registry: &Registry) -> Vec<ConfigProblem> {
+        let mut problems = Vec::new();
+        self.run.check(&mut problems);
+        self.model.check(&mut problems);
+        check_embodiments(&self.embodiments, registry, "embodiments", &mut problems);
+        self.data.check(&mut problems);
+        self.train.check(&mut problems);
+        self.eval.check(&mut problems);
+        problems
+    }
+}
+
+impl RunConfig {
+    fn check(&self, problems: &mut Vec<ConfigProblem>) {
+        let mut c = Checker {
+            prefix: "run",
+            problems,
+        };
+        let ok = !self.name.is_empty()
+            && self
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || "-_.".contains(ch))
+            && !self.name.starts_with('.');
+        c.check(ok, "name", || {
+            format!(
+                "`{}` is not a usable folder name: use letters, digits, `-`, `_` and `.`, not starting with `.`",
+                self.name
+            )
+        });
+    }
+}
+
+impl ModelConfig {
+    fn check(&self, problems: &mut Vec<ConfigProblem>) {
+        let mut c = Checker {
+            prefix: "model",
+            problems,
+        };
+        c.at_least("horizon", self.horizon, 1);
+        c.check(self.horizon <= 1024, "horizon", || {
+            format!("must be at most 1024, got {}", self.horizon)
+        });
+        c.at_least("euler_steps", self.euler_steps, 1);
+        c.in_range("lambda_action", self.lambda_action, 0.0, 1e6);
+        c.in_range("lambda_intent", self.lambda_intent, 0.0, 1e6);
+        c.in_range("intention_dropout", self.intention_dropout, 0.0, 1.0);
+        match self.intention_head {
+            IntentionHeadConfig::AxisBins { bins } => {
+                c.check((2..=4096).contains(&bins), "intention_head.bins", || {
+                    format!("must be in [2, 4096] bins per axis, got {bins}")
+                });
+            }
+            IntentionHeadConfig::GridBins { bins } => {
+                c.check((2..=256).contains(&bins), "intention_head.bins", || {
+                    format!("must be in [2, 256] (one token per cell: bins^2 classes), got {bins}")
+                });
+            }
+            IntentionHeadConfig::LocTokens => {}
+            IntentionHeadConfig::None => {
+                c.check(!self.cot, "cot", || {
+                    "chain of thought needs intention tokens: set `cot = false` or choose an intention head other than `none`".into()
+                });
+            }
+        }
+    }
+}
+
+/// Checks a list of embodiment specs against the registry.
+pub fn check_embodiments(
+    specs: &[EmbodimentSpec],
+    registry: &Registry,
+    key: &str,
+    problems: &mut Vec<ConfigProblem>,
+) {
+    if specs.is_empty() {
+        problems.push(ConfigProblem::new(key, "needs at least one embodiment"));
+    }
+    for (i, spec) in specs.iter().enumerate() {
+        let path = format!("{key}[{i}]");
+        match registry.entry(&spec.name) {
+            Err(_) => problems.push(ConfigProblem::new(
+                format!("{path}.name"),
+                format!(
+                    "unknown embodiment `{}`{}; registered: {}",
+                    spec.name,
+                    crate::config_load::did_you_mean(&spec.name, &registry.names()),
+                    registry.names().join(", ")
+                ),
+            )),
+            Ok(entry) if !entry.layouts.contains(&spec.layout) => {
+                problems.push(ConfigProblem::new(
+                    format!("{path}.layout"),
+                    format!(
+                        "embodiment `{}` offers layouts [{}], not `{}`",
+                        spec.name,
+                        entry
+                            .layouts
+                            .iter()
+                            .map(|l| l.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        spec.layout.as_str()
+                    ),
+                ))
+            }
+            Ok(_) => {}
+        }
+        if specs[..i].iter().any(|s| s.name == spec.name) {
+            problems.push(ConfigProblem::new(
+                format!("{path}.name"),
+                format!("embodiment `{}` is listed twice", spec.name),
+            ));
+        }
+    }
+}
+
+impl DataConfig {
+    fn check(&self, problems: &mut Vec<ConfigProblem>) {
+        let mut c = Checker {
+            prefix: "data",
+            problems,
+        };
+        c.in_range("human_fraction", self.human_fraction, 0.0, 1.0);
+        c.positive("fps", self.fps);
+        c.positive(
+            "gaze_filter.saccade_velocity_deg_s",
+            self.gaze_filter.saccade_velocity_deg_s,
+        );
+        c.in_range(
+            "gaze_filter.min_confidence",
+            f64::from(self.gaze_filter.min_confidence),
+            0.0,
+            1.0,
+        );
+    }
+}
+
+impl TrainConfig {
+    fn check(&self, problems: &mut Vec<ConfigProblem>) {
+        let mut c = Checker {
+            prefix: "train",
+            problems,
+        };
+        c.at_least("steps", self.steps, 1);
+        c.at_least("batch_size", self.batch_size, 1);
+        c.positive("learning_rate", self.learning_rate);
+        c.check(self.warmup_steps <= self.steps, "warmup_steps", || {
+            format!(
+                "must not exceed train.steps ({}), got {}",
+                self.steps, self.warmup_steps
+            )
+        });
+        c.check(
+            self.frozen_backbone_steps <= self.steps,
+            "frozen_backbone_steps",
+            || {
+                format!(
+                    "must not exceed train.steps ({}), got {}",
+                    self.steps, self.frozen_backbone_steps
+                )
+            },
+        );
+        c.in_range("weight_decay", self.weight_decay, 0.0, 1.0);
+        c.positive("grad_clip_norm", self.grad_clip_norm);
+        if let Some(decay) = self.ema_decay {
+            c.check(
+                decay.is_finite() && decay > 0.0 && decay < 1.0,
+                "ema_decay",
+                || format!("must be in (0, 1), got {decay}"),
+            );
+        }
+    }
+}
+
+impl EvalConfig {
+    fn check(&self, problems: &mut Vec<ConfigProblem>) {
+        let mut c = Checker {
+            prefix: "eval",
+            problems,
+        };
+        c.at_least("trials_id", self.trials_id, 1);
+        c.at_least("trials_ood", self.trials_ood, 1);
+    }
+}

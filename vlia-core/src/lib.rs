@@ -1,0 +1,47 @@
+//! # vlia-core
+//!
+//! The vocabulary every VLIA crate speaks, with no concrete model, robot or simulator:
+//!
+//! - the unified 48-D action layout and its masks ([`action_layout`], [`hand_pose`]);
+//! - rotations in 6-D form and the geodesic angle ([`rotation`]); first-frame camera
+//!   alignment of clips ([`frames`]); pinhole cameras ([`camera`]);
+//! - gaze coordinates, metrics, the saccade/confidence filter and resampling
+//!   ([`gaze`], [`gaze_filter`], [`gaze_resample`]);
+//! - samples, observations and batches ([`sample`], [`batch`], [`image`]);
+//! - normalisation statistics ([`normalization`]);
+//! - the plug-in traits: [`Embodiment`] with its [`Registry`], and the model-side
+//!   [`IntentionHead`], [`Backbone`], [`ActionExpert`], [`Policy`] ([`model_traits`]);
+//! - experiment configs with located, actionable errors ([`config`], [`config_load`]).
+
+pub mod action_layout;
+pub mod batch;
+pub mod camera;
+pub mod config;
+pub mod config_load;
+pub mod embodiment;
+pub mod error;
+pub mod frames;
+pub mod gaze;
+pub mod gaze_filter;
+pub mod gaze_resample;
+pub mod hand_pose;
+pub mod image;
+pub mod io;
+pub mod model_traits;
+pub mod normalization;
+pub mod registry;
+pub mod rotation;
+pub mod sample;
+
+pub use action_layout::{ActionMask, Hand, HandMask, UNIFIED_DIM, UnifiedVector};
+pub use batch::Batch;
+pub use config::{ExperimentConfig, Validate};
+pub use config_load::{ConfigError, load_config, parse_config};
+pub use embodiment::{Embodiment, JointSpec, LayoutKind};
+pub use error::{CoreError, Result};
+pub use gaze::{GazeLabel, GazePoint, ImageSize};
+pub use hand_pose::HandPose;
+pub use image::Image;
+pub use model_traits::{ActionExpert, Backbone, IntentionHead, Policy, PolicyError, PolicyOutput};
+pub use registry::Registry;
+pub use sample::{Observation, Sample};

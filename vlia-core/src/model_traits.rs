@@ -1,0 +1,99 @@
+//! The model-side plug-in points. `vlia-core` only declares them; `vlia-backbones` and
+//! `vlia-heads` implement them. They are deliberately small: each names the one job a
+//! variant must do so that variants can be swapped by config.
+
+use burn::tensor::{Int, Tensor};
+
+use crate::gaze::{GazePoint, ImageSize};
+use crate::sample::Observation;
+
+/// Turns a gaze point into intention tokens and back (spatial binning), and scores the
+/// VLM's predictions of those tokens.
+pub trait IntentionHead: Send + Sync + std::fmt::Debug {
+    /// Tokens per intention (0 for "no intention").
+    fn tokens_per_intention(&self) -> usize;
+
+    /// Classes per token (the size of the classifier over intention tokens).
+    fn num_classes(&self) -> usize;
+
+    /// Token ids (each in `0..num_classes()`) of a gaze point. Points outside the image
+    /// are clamped to its border.
+    fn encode(&self, gaze: GazePoint, image: ImageSize) -> crate::Result<Vec<u32>>;
+
+    /// The pixel at the centre of the bin the tokens name.
+    fn decode(&self, tokens: &[u32], image: ImageSize) -> crate::Result<GazePoint>;
+
+    /// Next-token cross-entropy of `logits` `[B, tokens, classes]` against `targets`
+    /// `[B, tokens]`, averaged over the samples whose `gaze_mask` `[B]` is 1; samples with
+    /// mask 0 contribute exactly nothing (value or gradient). Returns a scalar `[1]`.
+    fn loss(&self, logits: Tensor<3>, targets: Tensor<2, Int>, gaze_mask: Tensor<1>) -> Tensor<1>;
+}
+
+/// The VLM side: encodes the prefix (image + text) once into a cache that later stages
+/// attend to.
+pub trait Backbone {
+    /// Whatever the action expert and the intention decoder need from the prefix
+    /// (a per-layer KV cache for transformer backbones).
+    type Cache;
+
+    /// Runs the prefix: `images` `[B, 3, H, W]` in [-1, 1] and `tokens` `[B, T]`.
+    fn encode_prefix(&self, images: Tensor<4>, tokens: Tensor<2, Int>) -> Self::Cache;
+
+    /// Width of the backbone's hidden states.
+    fn width(&self) -> usize;
+}
+
+/// Generates an action chunk conditioned on a backbone's cache.
+pub trait ActionExpert {
+    /// What the expert attends to (the backbone's cache plus intention tokens).
+    type Context;
+
+    /// Action horizon H.
+    fn horizon(&self) -> usize;
+
+    /// Flow-matching loss for `actions` `[B, H, 48]` at times `time` `[B]` with `noise`
+    /// like `actions`, weighted by `loss_mask` `[B, H, 48]`: masked dimensions contribute
+    /// nothing. Noise and times are inputs so that every random draw stays with the
+    /// caller's seeded RNG. Returns a scalar `[1]`.
+    fn loss(
+        &self,
+        context: &Self::Context,
+        state: Tensor<2>,
+        actions: Tensor<3>,
+        loss_mask: Tensor<3>,
+        noise: Tensor<3>,
+        time: Tensor<1>,
+    ) -> Tensor<1>;
+
+    /// Integrates the learned flow from `noise` `[B, H, 48]` in `steps` Euler steps without
+    /// recomputing `context`.
+    fn sample(
+        &self,
+        context: &Self::Context,
+        state: Tensor<2>,
+        noise: Tensor<3>,
+        steps: usize,
+    ) -> Tensor<3>;
+}
+
+/// What a policy returns for one observation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolicyOutput {
+    /// Predicted gaze point, when the policy predicts intention.
+    pub gaze: Option<GazePoint>,
+    /// Action chunk in the embodiment's native space, `[H][native dims]`.
+    pub actions: Vec<Vec<f32>>,
+}
+
+/// Errors a policy can raise (its own crates' error types box into this).
+pub type PolicyError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Anything that maps observations to action chunks: learned models, scripted experts,
+/// random baselines. Simulators and the policy server talk to this trait only.
+pub trait Policy {
+    /// One inference call.
+    fn infer(&mut self, observation: &Observation) -> Result<PolicyOutput, PolicyError>;
+
+    /// Called at the start of every episode.
+    fn reset(&mut self) {}
+}

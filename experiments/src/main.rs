@@ -1,1 +1,48 @@
-fn main() {}
+//! `vlia`: the command-line entry point. Thin on purpose: every command parses its
+//! arguments, calls library code and prints; no model logic lives here.
+
+mod commands;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// VLIA: Vision-Language-Intention-Action models (GazeVLA) in Rust.
+#[derive(Debug, Parser)]
+#[command(name = "vlia", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// List the registered embodiments with their dimensions and layouts.
+    Embodiments {
+        /// Also list every native joint with its limits.
+        #[arg(long)]
+        joints: bool,
+    },
+    /// Validate an experiment TOML file and print every problem found.
+    CheckConfig {
+        /// The TOML file to check.
+        file: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let registry = vlia_embodiments::builtin_registry();
+    let result = match cli.command {
+        Command::Embodiments { joints } => commands::embodiments::run(&registry, joints),
+        Command::CheckConfig { file } => commands::check_config::run(&registry, &file),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("{message}");
+            ExitCode::FAILURE
+        }
+    }
+}

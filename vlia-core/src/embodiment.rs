@@ -54,6 +54,8 @@ impl JointSpec {
 /// A body that produces demonstrations or executes actions: human hands, a bimanual arm,
 /// a humanoid. Implement this in any crate and register it with a
 /// [`crate::Registry`] to use it from config; nothing in the core has to change.
+// `from_unified` takes `&self` on purpose: the conversion depends on the body.
+#[allow(clippy::wrong_self_convention)]
 pub trait Embodiment: Send + Sync + std::fmt::Debug {
     /// The registry name, as written in config files.
     fn name(&self) -> &str;

@@ -73,7 +73,9 @@ pub fn gaze_mask(
     camera: &PinholeIntrinsics,
     config: &GazeFilterConfig,
 ) -> Result<Vec<bool>> {
-    if !(config.saccade_velocity_deg_s > 0.0) {
+    // Written so that NaN is rejected too.
+    let positive = config.saccade_velocity_deg_s > 0.0;
+    if !positive {
         return Err(CoreError::invalid(format!(
             "saccade_velocity_deg_s must be positive, got {}",
             config.saccade_velocity_deg_s

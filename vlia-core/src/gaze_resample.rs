@@ -31,7 +31,9 @@ pub fn resample_gaze(
             samples.len()
         )));
     }
-    if !(fps > 0.0 && fps.is_finite()) || !t0.is_finite() || !(max_gap_s >= 0.0) {
+    // Written so that NaN fails every check.
+    let usable = fps > 0.0 && fps.is_finite() && t0.is_finite() && max_gap_s >= 0.0;
+    if !usable {
         return Err(CoreError::invalid(format!(
             "resample_gaze needs fps > 0, a finite t0 and max_gap_s >= 0 (got fps={fps}, t0={t0}, max_gap_s={max_gap_s})"
         )));
@@ -121,7 +123,7 @@ mod tests {
         assert!(labels[30].valid && !labels[31].valid);
         // A gap larger than max_gap_s invalidates frames inside it.
         let sparse = stream(10.0, 11);
-        let labels = resample_gaze(&sparse, &vec![true; 11], 30.0, 0.0, 30, 0.05).unwrap();
+        let labels = resample_gaze(&sparse, &[true; 11], 30.0, 0.0, 30, 0.05).unwrap();
         assert!(labels[0].valid && !labels[1].valid && labels[3].valid);
         assert!(resample_gaze(&s, &mask[..3], 30.0, 0.0, 1, 0.1).is_err());
         assert!(resample_gaze(&s, &mask, 0.0, 0.0, 1, 0.1).is_err());

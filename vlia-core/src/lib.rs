@@ -11,13 +11,15 @@
 //! - normalisation statistics ([`normalization`]);
 //! - the plug-in traits: [`Embodiment`] with its [`Registry`], and the model-side
 //!   [`IntentionHead`], [`Backbone`], [`ActionExpert`], [`Policy`] ([`model_traits`]);
-//! - experiment configs with located, actionable errors ([`config`], [`config_load`]).
+//! - experiment configs with located, actionable errors ([`config`], [`config_load`]);
+//! - the compute device, chosen at run time ([`device`]).
 
 pub mod action_layout;
 pub mod batch;
 pub mod camera;
 pub mod config;
 pub mod config_load;
+pub mod device;
 pub mod embodiment;
 pub mod error;
 pub mod frames;
@@ -37,6 +39,7 @@ pub use action_layout::{ActionMask, Hand, HandMask, UNIFIED_DIM, UnifiedVector};
 pub use batch::Batch;
 pub use config::{ExperimentConfig, Validate};
 pub use config_load::{ConfigError, load_config, parse_config};
+pub use device::DeviceChoice;
 pub use embodiment::{Embodiment, JointSpec, LayoutKind};
 pub use error::{CoreError, Result};
 pub use gaze::{GazeLabel, GazePoint, ImageSize};

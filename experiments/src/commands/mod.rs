@@ -1,0 +1,4 @@
+//! One module per subcommand. Each `run` returns `Err(message)` for the CLI to print.
+
+pub mod check_config;
+pub mod embodiments;

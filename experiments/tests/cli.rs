@@ -1,0 +1,119 @@
+//! End-to-end tests of the `vlia` binary as a user runs it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn vlia(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vlia"))
+        .args(args)
+        .current_dir(workspace_root())
+        .output()
+        .expect("the vlia binary runs")
+}
+
+fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("experiments/ has a parent")
+        .to_path_buf()
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+#[test]
+fn help_lists_the_commands() {
+    let out = vlia(&["--help"]);
+    assert!(out.status.success());
+    let help = text(&out.stdout);
+    assert!(
+        help.contains("embodiments") && help.contains("check-config"),
+        "{help}"
+    );
+}
+
+#[test]
+fn embodiments_lists_every_builtin() {
+    let out = vlia(&["embodiments", "--joints"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let listing = text(&out.stdout);
+    for (name, dim) in [
+        ("aloha", "14"),
+        ("av_aloha", "21"),
+        ("human_hands", "48"),
+        ("unitree_g1", "26"),
+    ] {
+        let line = listing
+            .lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("{name} missing:\n{listing}"));
+        assert!(line.split_whitespace().nth(1) == Some(dim), "{line}");
+    }
+    assert!(listing.contains("left_wrist_angle"));
+}
+
+#[test]
+fn good_configs_pass() {
+    let out = vlia(&["check-config", "experiments/configs/example.toml"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains(": ok"));
+}
+
+#[test]
+fn bad_configs_fail_naming_key_and_line() {
+    let cases = [
+        (
+            "misspelt_key.toml",
+            vec![
+                "misspelt_key.toml:5:1: `model.horizn`",
+                "did you mean `horizon`?",
+            ],
+        ),
+        (
+            "zero_horizon.toml",
+            vec![
+                ":5:1: `model.horizon`: must be at least 1",
+                ":9:1: `train.warmup_steps`",
+                "2 problems",
+            ],
+        ),
+        (
+            "unknown_embodiment.toml",
+            vec![
+                ":8:1: `embodiments[1].name`: unknown embodiment `alhoa`",
+                "did you mean `aloha`?",
+                ":12:1: `embodiments[2].layout`",
+            ],
+        ),
+    ];
+    for (file, expected) in cases {
+        let path = format!("experiments/configs/invalid/{file}");
+        let out = vlia(&["check-config", &path]);
+        assert!(!out.status.success(), "{file} should fail");
+        let err = text(&out.stderr);
+        for e in expected {
+            assert!(err.contains(e), "{file}: expected `{e}` in:\n{err}");
+        }
+    }
+    // Every shipped invalid config fails.
+    for entry in std::fs::read_dir(workspace_root().join("experiments/configs/invalid")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            assert!(
+                !vlia(&["check-config", path.to_str().unwrap()])
+                    .status
+                    .success(),
+                "{}",
+                path.display()
+            );
+        }
+    }
+}
+
+#[test]
+fn missing_file_is_a_clear_error() {
+    let out = vlia(&["check-config", "does/not/exist.toml"]);
+    assert!(!out.status.success());
+    assert!(text(&out.stderr).contains("does/not/exist.toml: cannot read the file"));
+}

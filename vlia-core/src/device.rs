@@ -1,0 +1,101 @@
+//! Choosing the Burn device a run computes on. The same model code runs on each: Burn
+//! 0.22 dispatches on a runtime `Device`, so only this choice differs between CPU and GPU.
+
+use std::str::FromStr;
+
+use burn::tensor::Device;
+
+use crate::error::{CoreError, Result};
+
+/// A compute device by name, as in configs and on the command line.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeviceChoice {
+    /// Burn's pure-Rust CPU backend (always built).
+    #[default]
+    Flex,
+    /// Burn's ndarray CPU backend (cargo feature `ndarray`; deprecated upstream).
+    Ndarray,
+    /// The default wgpu adapter (cargo feature `wgpu`): a GPU where there is one.
+    Wgpu,
+}
+
+impl DeviceChoice {
+    pub const ALL: [DeviceChoice; 3] = [
+        DeviceChoice::Flex,
+        DeviceChoice::Ndarray,
+        DeviceChoice::Wgpu,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DeviceChoice::Flex => "flex",
+            DeviceChoice::Ndarray => "ndarray",
+            DeviceChoice::Wgpu => "wgpu",
+        }
+    }
+
+    /// Whether this binary was built with the backend.
+    pub fn is_available(self) -> bool {
+        match self {
+            DeviceChoice::Flex => true,
+            DeviceChoice::Ndarray => cfg!(feature = "ndarray"),
+            DeviceChoice::Wgpu => cfg!(feature = "wgpu"),
+        }
+    }
+
+    /// The device for inference; call `.autodiff()` on it for training.
+    pub fn device(self) -> Result<Device> {
+        if !self.is_available() {
+            return Err(CoreError::invalid(format!(
+                "this build has no `{0}` backend: rebuild with `--features {0}`",
+                self.as_str()
+            )));
+        }
+        Ok(match self {
+            DeviceChoice::Flex => Device::flex(),
+            #[cfg(feature = "ndarray")]
+            #[allow(deprecated)] // still offered so results can be compared against it
+            DeviceChoice::Ndarray => Device::ndarray(),
+            #[cfg(feature = "wgpu")]
+            DeviceChoice::Wgpu => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
+            #[allow(unreachable_patterns)] // only reachable for backends not compiled in
+            _ => unreachable!("availability was checked above"),
+        })
+    }
+}
+
+impl FromStr for DeviceChoice {
+    type Err = CoreError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        DeviceChoice::ALL
+            .into_iter()
+            .find(|d| d.as_str() == s)
+            .ok_or_else(|| {
+                CoreError::invalid(format!("unknown device `{s}`: use flex, ndarray or wgpu"))
+            })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Tensor;
+
+    #[test]
+    fn flex_computes_and_missing_backends_say_how_to_get_them() {
+        let device = DeviceChoice::Flex.device().unwrap();
+        let t = Tensor::<1>::from_floats([1.0, 2.0, 3.0], &device);
+        assert_eq!(t.sum().into_scalar::<f32>(), 6.0);
+        for choice in DeviceChoice::ALL.into_iter().filter(|d| !d.is_available()) {
+            let err = choice.device().unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("--features {}", choice.as_str())),
+                "{err}"
+            );
+        }
+        assert_eq!("wgpu".parse::<DeviceChoice>().unwrap(), DeviceChoice::Wgpu);
+        assert!("cuda".parse::<DeviceChoice>().is_err());
+    }
+}

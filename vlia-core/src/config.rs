@@ -456,12 +456,7 @@ pub fn check_embodiments(
                     format!(
                         "embodiment `{}` offers layouts [{}], not `{}`",
                         spec.name,
-                        entry
-                            .layouts
-                            .iter()
-                            .map(|l| l.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", "),
+                        entry.layout_names(),
                         spec.layout.as_str()
                     ),
                 ))

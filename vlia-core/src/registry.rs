@@ -21,6 +21,17 @@ pub struct RegistryEntry {
     factory: EmbodimentFactory,
 }
 
+impl RegistryEntry {
+    /// The offered layouts as config names, comma-separated.
+    pub fn layout_names(&self) -> String {
+        self.layouts
+            .iter()
+            .map(|l| l.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
 impl std::fmt::Debug for RegistryEntry {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("RegistryEntry")
@@ -99,12 +110,7 @@ impl Registry {
         if !entry.layouts.contains(&layout) {
             return Err(CoreError::invalid(format!(
                 "embodiment `{name}` offers layouts [{}], not `{}`",
-                entry
-                    .layouts
-                    .iter()
-                    .map(|l| l.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                entry.layout_names(),
                 layout.as_str()
             )));
         }

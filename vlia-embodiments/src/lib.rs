@@ -17,9 +17,10 @@ pub mod av_aloha;
 pub mod human_hands;
 pub mod unitree_g1;
 pub mod viperx;
-mod zero_pad;
+pub mod zero_pad;
 
 use vlia_core::{LayoutKind, Registry, Result};
+use zero_pad::ZeroPadBody;
 
 /// Registers the built-in embodiments into `registry`.
 pub fn register_builtins(registry: &mut Registry) -> Result<()> {
@@ -40,13 +41,13 @@ pub fn register_builtins(registry: &mut Registry) -> Result<()> {
         av_aloha::NAME,
         "AV-ALOHA: two ViperX-300 arms + a 7-joint camera arm (21)",
         &[ZeroPad],
-        av_aloha::factory,
+        ZeroPadBody::factory(av_aloha::NAME, av_aloha::joints, av_aloha::NO_ALIGNED),
     )?;
     registry.register(
         unitree_g1::NAME,
         "Unitree G1: two 7-DoF arms + two 6-DoF Inspire hands (26)",
         &[ZeroPad],
-        unitree_g1::factory,
+        ZeroPadBody::factory(unitree_g1::NAME, unitree_g1::joints, unitree_g1::NO_ALIGNED),
     )?;
     Ok(())
 }
@@ -113,8 +114,10 @@ mod tests {
             err.contains("unknown embodiment `ur5`") && err.contains("aloha"),
             "{err}"
         );
-        // The factories themselves also refuse.
-        assert!(av_aloha::factory(LayoutKind::Aligned).is_err());
+        // The factories themselves also refuse, saying why.
+        let factory = ZeroPadBody::factory(av_aloha::NAME, av_aloha::joints, av_aloha::NO_ALIGNED);
+        let err = factory(LayoutKind::Aligned).unwrap_err().to_string();
+        assert!(err.contains("camera arm"), "{err}");
     }
 
     #[test]

@@ -7,13 +7,13 @@
 
 use std::f32::consts::FRAC_PI_3;
 
-use vlia_core::embodiment::unsupported_layout;
-use vlia_core::{ActionMask, Embodiment, JointSpec, LayoutKind, Result, UnifiedVector};
-
-use crate::zero_pad;
+use vlia_core::JointSpec;
 
 /// Registry name.
 pub const NAME: &str = "unitree_g1";
+
+/// Why the aligned layout is not offered.
+pub const NO_ALIGNED: &str = "no G1 kinematics are bundled";
 
 const ARM: [(&str, f32, f32); 7] = [
     ("shoulder_pitch", -3.0892, 2.6704),
@@ -35,74 +35,29 @@ const HAND: [&str; 6] = [
     "thumb_rotation",
 ];
 
-/// The G1 embodiment.
-#[derive(Clone, Debug)]
-pub struct UnitreeG1 {
-    joints: Vec<JointSpec>,
-}
-
-impl Default for UnitreeG1 {
-    fn default() -> Self {
-        let mut joints = Vec::with_capacity(26);
-        for side in ["left", "right"] {
-            for (name, lo, hi) in ARM {
-                // The right shoulder roll is the mirror image of the left one.
-                let (lo, hi) = if side == "right" && name == "shoulder_roll" {
-                    (-hi, -lo)
-                } else {
-                    (lo, hi)
-                };
-                joints.push(JointSpec::new(format!("{side}_{name}"), lo, hi, "rad"));
-            }
+/// The 26 native joints.
+pub fn joints() -> Vec<JointSpec> {
+    let mut joints = Vec::with_capacity(26);
+    for side in ["left", "right"] {
+        for (name, lo, hi) in ARM {
+            // The right shoulder roll is the mirror image of the left one.
+            let (lo, hi) = if side == "right" && name == "shoulder_roll" {
+                (-hi, -lo)
+            } else {
+                (lo, hi)
+            };
+            joints.push(JointSpec::new(format!("{side}_{name}"), lo, hi, "rad"));
         }
-        for side in ["left", "right"] {
-            for name in HAND {
-                joints.push(JointSpec::new(
-                    format!("{side}_hand_{name}"),
-                    0.0,
-                    1.0,
-                    "normalised (0 open, 1 closed)",
-                ));
-            }
+    }
+    for side in ["left", "right"] {
+        for name in HAND {
+            joints.push(JointSpec::new(
+                format!("{side}_hand_{name}"),
+                0.0,
+                1.0,
+                "normalised (0 open, 1 closed)",
+            ));
         }
-        UnitreeG1 { joints }
     }
-}
-
-impl Embodiment for UnitreeG1 {
-    fn name(&self) -> &str {
-        NAME
-    }
-
-    fn layout(&self) -> LayoutKind {
-        LayoutKind::ZeroPad
-    }
-
-    fn joints(&self) -> &[JointSpec] {
-        &self.joints
-    }
-
-    fn to_unified(&self, native: &[f32]) -> Result<UnifiedVector> {
-        zero_pad::pad(self, native)
-    }
-
-    fn from_unified(&self, unified: &UnifiedVector, _seed: Option<&[f32]>) -> Result<Vec<f32>> {
-        zero_pad::unpad(self, unified)
-    }
-
-    fn action_mask(&self) -> ActionMask {
-        zero_pad::mask(self)
-    }
-}
-
-/// The registry factory.
-pub fn factory(layout: LayoutKind) -> Result<std::sync::Arc<dyn Embodiment>> {
-    match layout {
-        LayoutKind::ZeroPad => Ok(std::sync::Arc::new(UnitreeG1::default())),
-        LayoutKind::Aligned => Err(unsupported_layout(
-            NAME,
-            layout,
-            "no G1 kinematics are bundled",
-        )),
-    }
+    joints
 }

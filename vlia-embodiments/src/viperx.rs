@@ -83,6 +83,18 @@ fn chain(q: &[f64; ARM_JOINTS]) -> ([Isometry3<f64>; ARM_JOINTS], Isometry3<f64>
     (frames, pose * Translation3::new(x, y, z))
 }
 
+/// Positions (base frame) of the six joint origins followed by the pinch point: the
+/// polyline a renderer draws the arm along.
+pub fn link_points(q: &[f64; ARM_JOINTS]) -> [Point3<f64>; ARM_JOINTS + 1] {
+    let (frames, pinch) = chain(q);
+    let mut points = [Point3::origin(); ARM_JOINTS + 1];
+    for (p, f) in points.iter_mut().zip(frames.iter()) {
+        *p = Point3::from(f.translation.vector);
+    }
+    points[ARM_JOINTS] = Point3::from(pinch.translation.vector);
+    points
+}
+
 /// Geometric Jacobian of the pinch pose: rows 0..3 linear, 3..6 angular velocity, both in
 /// the base frame.
 fn jacobian(q: &[f64; ARM_JOINTS]) -> (Matrix6<f64>, Isometry3<f64>) {

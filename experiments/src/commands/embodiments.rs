@@ -12,14 +12,13 @@ pub fn run(registry: &Registry, joints: bool) -> Result<(), String> {
             .build(&entry.name, LayoutKind::ZeroPad)
             .or_else(|_| registry.build(&entry.name, entry.layouts[0]))
             .map_err(|e| format!("cannot build `{}`: {e}", entry.name))?;
-        let layouts: Vec<_> = entry.layouts.iter().map(|l| l.as_str()).collect();
         println!(
             "{:<12} {:>6} {:>6} {:>6}  {:<18} {}",
             entry.name,
             body.action_dim(),
             body.state_dim(),
             body.action_mask().count(),
-            layouts.join(","),
+            entry.layout_names(),
             entry.description
         );
         if joints {

@@ -29,6 +29,21 @@ enum Command {
         /// The TOML file to check.
         file: PathBuf,
     },
+    /// Generate the GazeWorld demonstrations of a config's `[world]` section.
+    Gen {
+        /// Experiment TOML file.
+        #[arg(long)]
+        config: PathBuf,
+        /// Write a contact sheet of sample frames (PNG) here.
+        #[arg(long)]
+        preview: Option<PathBuf>,
+        /// Write every sample (human and robot) to this safetensors file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Keep every N-th frame when writing samples.
+        #[arg(long, default_value_t = 1)]
+        stride: usize,
+    },
 }
 
 fn main() -> ExitCode {
@@ -37,6 +52,18 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Embodiments { joints } => commands::embodiments::run(&registry, joints),
         Command::CheckConfig { file } => commands::check_config::run(&registry, &file),
+        Command::Gen {
+            config,
+            preview,
+            out,
+            stride,
+        } => commands::gen_data::run(
+            &registry,
+            &config,
+            preview.as_deref(),
+            out.as_deref(),
+            stride,
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -52,6 +52,8 @@ pub struct ExperimentConfig {
     pub train: TrainConfig,
     #[serde(default)]
     pub eval: EvalConfig,
+    #[serde(default)]
+    pub world: WorldConfig,
 }
 
 /// `[run]`: naming, seeding and output.
@@ -261,6 +263,80 @@ impl Default for EvalConfig {
     }
 }
 
+/// `[world]`: the embedded GazeWorld benchmark's data generation and closed-loop settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldConfig {
+    /// Side of the square head-camera images, pixels.
+    #[serde(default = "default_image_size")]
+    pub image_size: u32,
+    /// Horizontal field of view of the head camera, degrees.
+    #[serde(default = "default_fov")]
+    pub fov_deg: f64,
+    /// First scene seed of generated demonstrations (robot demos use `seed .. seed + robot_demos`).
+    #[serde(default)]
+    pub seed: u64,
+    /// On-task human demonstrations (post-training).
+    #[serde(default = "default_human_on_task")]
+    pub human_on_task_clips: usize,
+    /// In-the-wild human clips (pre-training).
+    #[serde(default = "default_human_wild")]
+    pub human_wild_clips: usize,
+    /// Robot (ALOHA) demonstrations, in distribution only (the paper: 10 robot vs 50 human).
+    #[serde(default = "default_robot_demos")]
+    pub robot_demos: usize,
+    /// Range of the gaze lead before the hand arrives, seconds.
+    #[serde(default = "default_gaze_lead")]
+    pub gaze_lead_s: [f64; 2],
+    /// Actions of each chunk executed before the policy is queried again.
+    #[serde(default = "default_execute_steps")]
+    pub execute_steps: usize,
+    /// Step budget of a closed-loop episode (30 steps per second).
+    #[serde(default = "default_max_steps")]
+    pub max_steps: usize,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        WorldConfig {
+            image_size: default_image_size(),
+            fov_deg: default_fov(),
+            seed: 0,
+            human_on_task_clips: default_human_on_task(),
+            human_wild_clips: default_human_wild(),
+            robot_demos: default_robot_demos(),
+            gaze_lead_s: default_gaze_lead(),
+            execute_steps: default_execute_steps(),
+            max_steps: default_max_steps(),
+        }
+    }
+}
+
+fn default_image_size() -> u32 {
+    64
+}
+fn default_fov() -> f64 {
+    60.0
+}
+fn default_human_on_task() -> usize {
+    50
+}
+fn default_human_wild() -> usize {
+    200
+}
+fn default_robot_demos() -> usize {
+    10
+}
+fn default_gaze_lead() -> [f64; 2] {
+    [0.3, 0.5]
+}
+fn default_execute_steps() -> usize {
+    8
+}
+fn default_max_steps() -> usize {
+    300
+}
+
 fn default_embodiments() -> Vec<EmbodimentSpec> {
     vec![
         EmbodimentSpec {
@@ -368,6 +444,7 @@ impl Validate for ExperimentConfig {
         self.data.check(&mut problems);
         self.train.check(&mut problems);
         self.eval.check(&mut problems);
+        self.world.check(&self.model, &self.eval, &mut problems);
         problems
     }
 }
@@ -538,5 +615,47 @@ impl EvalConfig {
         };
         c.at_least("trials_id", self.trials_id, 1);
         c.at_least("trials_ood", self.trials_ood, 1);
+    }
+}
+
+impl WorldConfig {
+    fn check(&self, model: &ModelConfig, eval: &EvalConfig, problems: &mut Vec<ConfigProblem>) {
+        let mut c = Checker {
+            prefix: "world",
+            problems,
+        };
+        c.check((16..=1024).contains(&self.image_size), "image_size", || {
+            format!("must be in [16, 1024] pixels, got {}", self.image_size)
+        });
+        c.in_range("fov_deg", self.fov_deg, 10.0, 120.0);
+        let [lo, hi] = self.gaze_lead_s;
+        c.check(
+            lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 2.0,
+            "gaze_lead_s",
+            || format!("must be [min, max] with 0 <= min <= max <= 2 seconds, got [{lo}, {hi}]"),
+        );
+        c.at_least("execute_steps", self.execute_steps, 1);
+        c.check(
+            self.execute_steps <= model.horizon.max(1),
+            "execute_steps",
+            || {
+                format!(
+                    "cannot exceed model.horizon ({}), got {}",
+                    model.horizon, self.execute_steps
+                )
+            },
+        );
+        c.at_least("max_steps", self.max_steps, 1);
+        // Evaluation scenes must never be the scenes robot demonstrations were recorded on.
+        let demos = self.seed..self.seed.saturating_add(self.robot_demos as u64);
+        let trials = eval.seed
+            ..eval
+                .seed
+                .saturating_add(eval.trials_id.max(eval.trials_ood) as u64);
+        c.check(demos.end <= trials.start || trials.end <= demos.start, "seed", || {
+            format!(
+                "robot demo seeds {demos:?} overlap the evaluation seeds {trials:?} (eval.seed): move one of them"
+            )
+        });
     }
 }

@@ -34,6 +34,7 @@ pub mod normalization;
 pub mod registry;
 pub mod rotation;
 pub mod sample;
+pub mod sample_store;
 
 pub use action_layout::{ActionMask, Hand, HandMask, UNIFIED_DIM, UnifiedVector};
 pub use batch::Batch;

@@ -37,9 +37,9 @@ pub struct AlohaRig {
 
 impl Default for AlohaRig {
     /// GazeWorld's rig: the arm bases 0.94 m apart on the table's x axis facing each other
-    /// (the spacing of the ALOHA simulation scene), the head camera 0.35 m behind the
-    /// table centre and 0.5 m above it, looking at a point 0.1 m beyond the centre. These
-    /// are our own choices, not measurements of a real ALOHA.
+    /// (the spacing of the ALOHA simulation scene), the head camera 0.3 m behind the
+    /// table centre and 0.45 m above it, looking at a point 0.05 m beyond the centre.
+    /// These are our own choices, not measurements of a real ALOHA.
     fn default() -> Self {
         let facing_left = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
         AlohaRig {
@@ -49,8 +49,8 @@ impl Default for AlohaRig {
                 facing_left,
             ),
             world_from_camera: look_at(
-                Point3::new(0.0, -0.35, 0.5),
-                Point3::new(0.0, 0.1, 0.0),
+                Point3::new(0.0, -0.3, 0.45),
+                Point3::new(0.0, 0.05, 0.0),
                 Vector3::z(),
             )
             .expect("the default camera looks at a point distinct from its eye"),
@@ -98,14 +98,21 @@ impl Aloha {
         &self.rig
     }
 
-    /// Gripper pinch pose and opening of one arm from a native vector, in the camera frame.
-    pub fn gripper_in_camera(&self, native: &[f32], hand: Hand) -> Result<(Isometry3<f64>, f64)> {
+    /// Gripper pinch pose and opening of one arm from a native vector, in the world frame.
+    pub fn gripper_in_world(&self, native: &[f32], hand: Hand) -> Result<(Isometry3<f64>, f64)> {
         check_native_len(self, native)?;
         let (q, opening) = arm_values(native, hand);
-        Ok((
-            self.rig.camera_from_base(hand) * viperx::forward_kinematics(&q),
-            opening,
-        ))
+        let base = match hand {
+            Hand::Left => self.rig.world_from_left_base,
+            Hand::Right => self.rig.world_from_right_base,
+        };
+        Ok((base * viperx::forward_kinematics(&q), opening))
+    }
+
+    /// Gripper pinch pose and opening of one arm from a native vector, in the camera frame.
+    pub fn gripper_in_camera(&self, native: &[f32], hand: Hand) -> Result<(Isometry3<f64>, f64)> {
+        let (pinch, opening) = self.gripper_in_world(native, hand)?;
+        Ok((self.rig.world_from_camera.inverse() * pinch, opening))
     }
 
     fn aligned_to_unified(&self, native: &[f32]) -> Result<UnifiedVector> {

@@ -1,0 +1,177 @@
+//! Closed-loop evaluation: a [`Policy`] drives the simulated ALOHA from rendered
+//! observations, executing the first `execute_steps` actions of each chunk before asking
+//! again, until success, failure or the step limit. The scripted expert, random baselines
+//! and learned models all go through this same code.
+
+use nalgebra::Point3;
+
+use vlia_core::{CoreError, GazePoint, Observation, Policy, Result};
+use vlia_embodiments::aloha::Aloha;
+
+use crate::render::{Renderer, Stage};
+use crate::scene::{Scene, Split};
+use crate::sim::{Outcome, RobotSim, SimConfig, check_chunk};
+
+/// Settings of closed-loop episodes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClosedLoopConfig {
+    /// Actions of each chunk executed before the policy is asked again.
+    pub execute_steps: usize,
+    /// Step budget of an episode (at 30 fps, 300 steps are 10 s).
+    pub max_steps: usize,
+    pub sim: SimConfig,
+}
+
+impl Default for ClosedLoopConfig {
+    fn default() -> Self {
+        ClosedLoopConfig {
+            execute_steps: 8,
+            max_steps: 300,
+            sim: SimConfig::default(),
+        }
+    }
+}
+
+/// The "oracle intention" of a frame: where the instructed object and the plate appear in
+/// the image. For scoring only, never a policy input.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OracleIntention {
+    pub target: Option<GazePoint>,
+    pub plate: Option<GazePoint>,
+}
+
+/// A predicted gaze point and the oracle of the same frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IntentionRecord {
+    pub predicted: GazePoint,
+    pub oracle: OracleIntention,
+}
+
+/// How one episode went.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeResult {
+    pub success: bool,
+    pub steps: usize,
+    pub failure: Option<String>,
+    /// Every gaze the policy predicted, with the oracle of that frame.
+    pub intention: Vec<IntentionRecord>,
+}
+
+/// The episodes of one split.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SplitResult {
+    pub split: Split,
+    pub successes: usize,
+    pub episodes: Vec<EpisodeResult>,
+}
+
+impl SplitResult {
+    pub fn trials(&self) -> usize {
+        self.episodes.len()
+    }
+}
+
+/// Projects the target object and the plate into the robot's head camera.
+pub fn oracle_intention(sim: &RobotSim, renderer: &Renderer) -> OracleIntention {
+    let camera_from_world = sim.aloha().rig().world_from_camera.inverse();
+    let project = |p: Point3<f64>| renderer.intrinsics().project(&(camera_from_world * p));
+    OracleIntention {
+        target: project(sim.object_positions()[sim.scene().target]),
+        plate: project(sim.scene().plate),
+    }
+}
+
+/// Renders the robot's current observation.
+pub fn observe(sim: &RobotSim, renderer: &mut Renderer) -> Observation {
+    let scene = sim.scene();
+    let stage = Stage {
+        table: scene.table,
+        background: scene.background,
+        lighting: scene.lighting,
+    };
+    let image = renderer.render(&stage, &sim.bodies(), &sim.aloha().rig().world_from_camera);
+    Observation {
+        image,
+        instruction: scene.instruction.clone(),
+        embodiment: vlia_embodiments::aloha::NAME.into(),
+        state: sim.state().to_vec(),
+    }
+}
+
+/// Runs one episode of `scene` under `policy`.
+pub fn run_episode(
+    scene: &Scene,
+    policy: &mut dyn Policy,
+    renderer: &mut Renderer,
+    config: &ClosedLoopConfig,
+) -> Result<EpisodeResult> {
+    if config.execute_steps == 0 {
+        return Err(CoreError::invalid("execute_steps must be at least 1"));
+    }
+    let mut sim = RobotSim::new(
+        scene.clone(),
+        Aloha::new(vlia_core::LayoutKind::ZeroPad),
+        config.sim,
+    );
+    policy.reset();
+    let mut intention = Vec::new();
+    while *sim.outcome() == Outcome::Running {
+        if sim.steps() >= config.max_steps {
+            sim.fail("ran out of steps");
+            break;
+        }
+        let observation = observe(&sim, renderer);
+        let output = policy
+            .infer(&observation)
+            .map_err(|e| CoreError::invalid(format!("the policy failed: {e}")))?;
+        check_chunk(&output.actions, observation.state.len())?;
+        if let Some(predicted) = output.gaze {
+            intention.push(IntentionRecord {
+                predicted,
+                oracle: oracle_intention(&sim, renderer),
+            });
+        }
+        for action in output.actions.iter().take(config.execute_steps) {
+            sim.step(action)?;
+            if *sim.outcome() != Outcome::Running || sim.steps() >= config.max_steps {
+                break;
+            }
+        }
+    }
+    let (success, failure) = match sim.outcome() {
+        Outcome::Success => (true, None),
+        Outcome::Failure(reason) => (false, Some(reason.clone())),
+        Outcome::Running => (false, Some("still running".into())),
+    };
+    Ok(EpisodeResult {
+        success,
+        steps: sim.steps(),
+        failure,
+        intention,
+    })
+}
+
+/// Evaluates `trials` seeded scenes of `split` (scene seeds `seed`, `seed + 1`, ...).
+/// `make_policy` builds the policy for each scene; learned policies ignore the scene,
+/// the privileged scripted expert plans from it.
+pub fn evaluate_split(
+    split: Split,
+    trials: usize,
+    seed: u64,
+    config: &ClosedLoopConfig,
+    renderer: &mut Renderer,
+    make_policy: &mut dyn FnMut(&Scene) -> Result<Box<dyn Policy>>,
+) -> Result<SplitResult> {
+    let mut episodes = Vec::with_capacity(trials);
+    for i in 0..trials {
+        let scene = Scene::robot(seed + i as u64, split);
+        let mut policy = make_policy(&scene)?;
+        episodes.push(run_episode(&scene, policy.as_mut(), renderer, config)?);
+    }
+    let successes = episodes.iter().filter(|e| e.success).count();
+    Ok(SplitResult {
+        split,
+        successes,
+        episodes,
+    })
+}

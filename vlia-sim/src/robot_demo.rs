@@ -1,0 +1,119 @@
+//! Robot demonstrations: the scripted expert run through the simulator, step by step, with
+//! what a learner needs recorded (state, the command sent, where the objects were).
+//! Images are rendered on demand from that record, so a demo costs kilobytes, not
+//! megabytes.
+
+use nalgebra::Point3;
+
+use vlia_core::{Embodiment, GazeLabel, HandMask, Image, LayoutKind, Policy, Result, Sample};
+use vlia_embodiments::aloha::Aloha;
+
+use crate::bodies::{aloha_bodies, object_body, plate_body};
+use crate::eval::{ClosedLoopConfig, observe};
+use crate::expert::ScriptedExpert;
+use crate::render::{Renderer, Stage};
+use crate::scene::{Scene, Split};
+use crate::sim::{Outcome, RobotSim};
+
+/// One control step of a demonstration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotFrame {
+    /// Native ALOHA state before the step.
+    pub state: Vec<f32>,
+    /// The command the expert sent at this step.
+    pub command: Vec<f32>,
+    pub object_positions: Vec<Point3<f64>>,
+}
+
+/// A whole demonstration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotDemo {
+    pub scene: Scene,
+    pub frames: Vec<RobotFrame>,
+    pub success: bool,
+}
+
+/// Records the expert on the robot scene of `seed` (robot data is in distribution: split
+/// [`Split::Id`]).
+pub fn record_robot_demo(
+    seed: u64,
+    config: &ClosedLoopConfig,
+    renderer: &mut Renderer,
+) -> Result<RobotDemo> {
+    record_expert_episode(Scene::robot(seed, Split::Id), config, renderer)
+}
+
+/// Records the expert on any scene (previews use other splits).
+pub fn record_expert_episode(
+    scene: Scene,
+    config: &ClosedLoopConfig,
+    renderer: &mut Renderer,
+) -> Result<RobotDemo> {
+    let aloha = Aloha::new(LayoutKind::ZeroPad);
+    let mut expert = ScriptedExpert::plan(&scene, &aloha, &config.sim, 1)?;
+    let mut sim = RobotSim::new(scene.clone(), aloha, config.sim);
+    let mut frames = Vec::new();
+    while *sim.outcome() == Outcome::Running && sim.steps() < config.max_steps {
+        let observation = observe(&sim, renderer);
+        let output = expert
+            .infer(&observation)
+            .map_err(|e| vlia_core::CoreError::invalid(e.to_string()))?;
+        let command = output.actions[0].clone();
+        frames.push(RobotFrame {
+            state: sim.state().to_vec(),
+            command: command.clone(),
+            object_positions: sim.object_positions().to_vec(),
+        });
+        sim.step(&command)?;
+    }
+    Ok(RobotDemo {
+        scene,
+        frames,
+        success: *sim.outcome() == Outcome::Success,
+    })
+}
+
+impl RobotDemo {
+    /// The head-camera image of frame `t`.
+    pub fn render(&self, t: usize, renderer: &mut Renderer, aloha: &Aloha) -> Image {
+        let frame = &self.frames[t.min(self.frames.len() - 1)];
+        let mut bodies = vec![plate_body(self.scene.plate)];
+        for (o, p) in self.scene.objects.iter().zip(&frame.object_positions) {
+            bodies.push(object_body(o, *p));
+        }
+        bodies.extend(aloha_bodies(aloha, &frame.state));
+        let stage = Stage {
+            table: self.scene.table,
+            background: self.scene.background,
+            lighting: self.scene.lighting,
+        };
+        renderer.render(&stage, &bodies, &aloha.rig().world_from_camera)
+    }
+
+    /// The training sample at frame `t`: state at `t`, the next `horizon` commands (the
+    /// last one repeated past the end), no gaze. `embodiment` chooses the layout.
+    pub fn sample(
+        &self,
+        t: usize,
+        horizon: usize,
+        embodiment: &dyn Embodiment,
+        renderer: &mut Renderer,
+        aloha: &Aloha,
+    ) -> Result<Sample> {
+        let last = self.frames.len() - 1;
+        let frame = &self.frames[t.min(last)];
+        let actions = (0..horizon)
+            .map(|k| embodiment.to_unified(&self.frames[(t + k).min(last)].command))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Sample {
+            image: self.render(t, renderer, aloha),
+            instruction: self.scene.instruction.clone(),
+            embodiment: embodiment.name().to_string(),
+            state: embodiment.to_unified(&frame.state)?,
+            actions,
+            action_mask: embodiment.action_mask(),
+            hand_masks: vec![HandMask::BOTH; horizon],
+            gaze: GazeLabel::MISSING,
+        })
+    }
+}

@@ -1,0 +1,176 @@
+//! GazeWorld as a data source: the configured human and robot demonstrations, turned into
+//! training [`Sample`]s through the embodiments' `to_unified`. Demonstrations are kept as
+//! compact records and frames are rendered when a sample is asked for (~0.1 ms at 64x64),
+//! so memory stays small and training is never data-bound.
+
+use vlia_core::camera::PinholeIntrinsics;
+use vlia_core::config::WorldConfig;
+use vlia_core::{CoreError, Embodiment, ImageSize, Result, Sample, UnifiedVector};
+use vlia_embodiments::aloha::Aloha;
+
+use crate::eval::ClosedLoopConfig;
+use crate::human_demo::{HumanClip, HumanDemoConfig, generate_clip};
+use crate::render::Renderer;
+use crate::robot_demo::{RobotDemo, record_robot_demo};
+use crate::scene::Audience;
+use crate::sim::SimConfig;
+
+/// Which demonstrations a sample comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source {
+    HumanOnTask,
+    HumanWild,
+    Robot,
+}
+
+/// A human clip with its unified hand vectors (computed once).
+#[derive(Clone, Debug)]
+pub struct PreparedClip {
+    pub clip: HumanClip,
+    pub unified: Vec<UnifiedVector>,
+}
+
+/// The generated demonstrations of one `[world]` config.
+#[derive(Debug)]
+pub struct GazeWorld {
+    pub config: WorldConfig,
+    pub on_task: Vec<PreparedClip>,
+    pub wild: Vec<PreparedClip>,
+    pub robot: Vec<RobotDemo>,
+    renderer: Renderer,
+    aloha: Aloha,
+}
+
+/// Seeds of the two human sources are offset so that they never share a scene.
+const WILD_SEED_OFFSET: u64 = 1 << 32;
+
+impl GazeWorld {
+    /// The closed-loop settings of `config`.
+    pub fn closed_loop(config: &WorldConfig) -> ClosedLoopConfig {
+        ClosedLoopConfig {
+            execute_steps: config.execute_steps,
+            max_steps: config.max_steps,
+            sim: SimConfig::default(),
+        }
+    }
+
+    /// A renderer for `config`'s images.
+    pub fn renderer(config: &WorldConfig) -> Result<Renderer> {
+        Renderer::new(
+            ImageSize::new(config.image_size, config.image_size)?,
+            config.fov_deg,
+        )
+    }
+
+    /// Generates every demonstration; `progress` is called after each one with
+    /// (done, total).
+    pub fn generate(config: &WorldConfig, mut progress: impl FnMut(usize, usize)) -> Result<Self> {
+        let mut renderer = Self::renderer(config)?;
+        let camera: PinholeIntrinsics = *renderer.intrinsics();
+        let demo_config = HumanDemoConfig {
+            gaze_lead_s: (config.gaze_lead_s[0], config.gaze_lead_s[1]),
+            ..HumanDemoConfig::default()
+        };
+        let total = config.human_on_task_clips + config.human_wild_clips + config.robot_demos;
+        let mut done = 0;
+        let prepare = |seed: u64, audience: Audience| -> Result<PreparedClip> {
+            let clip = generate_clip(seed, audience, &camera, &demo_config)?;
+            let unified = clip.unified()?;
+            Ok(PreparedClip { clip, unified })
+        };
+        let mut on_task = Vec::with_capacity(config.human_on_task_clips);
+        for i in 0..config.human_on_task_clips {
+            on_task.push(prepare(config.seed + i as u64, Audience::HumanOnTask)?);
+            done += 1;
+            progress(done, total);
+        }
+        let mut wild = Vec::with_capacity(config.human_wild_clips);
+        for i in 0..config.human_wild_clips {
+            wild.push(prepare(
+                config.seed + WILD_SEED_OFFSET + i as u64,
+                Audience::HumanWild,
+            )?);
+            done += 1;
+            progress(done, total);
+        }
+        let closed_loop = Self::closed_loop(config);
+        let mut robot = Vec::with_capacity(config.robot_demos);
+        for i in 0..config.robot_demos {
+            let demo = record_robot_demo(config.seed + i as u64, &closed_loop, &mut renderer)?;
+            if !demo.success {
+                return Err(CoreError::invalid(format!(
+                    "the scripted expert failed robot demo {i} (seed {}): {} steps were not enough",
+                    config.seed + i as u64,
+                    config.max_steps
+                )));
+            }
+            robot.push(demo);
+            done += 1;
+            progress(done, total);
+        }
+        Ok(GazeWorld {
+            config: config.clone(),
+            on_task,
+            wild,
+            robot,
+            renderer,
+            aloha: Aloha::new(vlia_core::LayoutKind::ZeroPad),
+        })
+    }
+
+    /// Number of frames (= samples) a source holds, per demonstration.
+    pub fn frames(&self, source: Source) -> Vec<usize> {
+        match source {
+            Source::HumanOnTask => self.on_task.iter().map(|c| c.clip.frames.len()).collect(),
+            Source::HumanWild => self.wild.iter().map(|c| c.clip.frames.len()).collect(),
+            Source::Robot => self.robot.iter().map(|d| d.frames.len()).collect(),
+        }
+    }
+
+    /// The sample at frame `t` of demonstration `index` of `source`. Robot samples use
+    /// `robot` for their layout (zero padding or aligned).
+    pub fn sample(
+        &mut self,
+        source: Source,
+        index: usize,
+        t: usize,
+        horizon: usize,
+        robot: &dyn Embodiment,
+    ) -> Result<Sample> {
+        let missing = || CoreError::invalid(format!("{source:?} has no demonstration {index}"));
+        match source {
+            Source::HumanOnTask | Source::HumanWild => {
+                let clips = if source == Source::HumanOnTask {
+                    &self.on_task
+                } else {
+                    &self.wild
+                };
+                let c = clips.get(index).ok_or_else(missing)?;
+                c.clip.sample(t, horizon, &c.unified, &mut self.renderer)
+            }
+            Source::Robot => {
+                let demo = self.robot.get(index).ok_or_else(missing)?;
+                demo.sample(t, horizon, robot, &mut self.renderer, &self.aloha)
+            }
+        }
+    }
+
+    /// Every `stride`-th sample of a source, in order.
+    pub fn samples(
+        &mut self,
+        source: Source,
+        horizon: usize,
+        stride: usize,
+        robot: &dyn Embodiment,
+    ) -> Result<Vec<Sample>> {
+        let stride = stride.max(1);
+        let lengths = self.frames(source);
+        let mut out = Vec::new();
+        for (index, n) in lengths.into_iter().enumerate() {
+            for t in (0..n).step_by(stride) {
+                out.push(self.sample(source, index, t, horizon, robot)?);
+            }
+        }
+        Ok(out)
+    }
+}

@@ -117,3 +117,38 @@ fn missing_file_is_a_clear_error() {
     assert!(!out.status.success());
     assert!(text(&out.stderr).contains("does/not/exist.toml: cannot read the file"));
 }
+
+#[test]
+fn gen_writes_a_preview_and_samples_that_read_back() {
+    let dir = std::env::temp_dir().join(format!("vlia-gen-test-{}", std::process::id()));
+    let preview = dir.join("preview.png");
+    let samples = dir.join("samples.safetensors");
+    let out = vlia(&[
+        "gen",
+        "--config",
+        "experiments/configs/gen_small.toml",
+        "--preview",
+        preview.to_str().unwrap(),
+        "--out",
+        samples.to_str().unwrap(),
+        "--stride",
+        "5",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.contains("6 on-task + 6 wild human clips") && stdout.contains("3 robot demos"),
+        "{stdout}"
+    );
+    let png = std::fs::read(&preview).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let read = vlia_core::sample_store::read_samples(&samples).unwrap();
+    let written: usize = stdout
+        .lines()
+        .find_map(|l| l.strip_suffix(&format!(" samples written to {}", samples.display())))
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert_eq!(read.len(), written);
+    assert!(read.iter().any(|s| s.embodiment == "aloha") && read.iter().any(|s| s.gaze.valid));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

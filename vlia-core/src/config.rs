@@ -635,8 +635,9 @@ impl WorldConfig {
             || format!("must be [min, max] with 0 <= min <= max <= 2 seconds, got [{lo}, {hi}]"),
         );
         c.at_least("execute_steps", self.execute_steps, 1);
+        // Only meaningful with a valid horizon (a zero horizon is reported on its own).
         c.check(
-            self.execute_steps <= model.horizon.max(1),
+            model.horizon == 0 || self.execute_steps <= model.horizon,
             "execute_steps",
             || {
                 format!(

@@ -351,6 +351,16 @@ mod tests {
     }
 
     #[test]
+    fn robot_demo_seeds_may_not_overlap_evaluation_seeds() {
+        let err =
+            parse("[run]\nname = \"x\"\n[world]\nseed = 995\n[eval]\nseed = 1000\n").unwrap_err();
+        assert_eq!(err.problems[0].key_path, "world.seed");
+        assert_eq!(err.problems[0].line, Some(4));
+        assert!(err.problems[0].message.contains("overlap"), "{err}");
+        assert!(parse("[run]\nname = \"x\"\n[world]\nseed = 980\n").is_ok());
+    }
+
+    #[test]
     fn a_good_config_parses_with_defaults() {
         let c = parse("[run]\nname = \"ok\"\n").unwrap();
         assert_eq!(c.model.horizon, 16);

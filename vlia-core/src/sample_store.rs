@@ -261,7 +261,7 @@ mod tests {
         Sample {
             image: Image::new(size, (0..18).map(|b| (b * 7 + i) as u8).collect()).unwrap(),
             instruction: format!("put the red cube on the plate {i}"),
-            embodiment: if i % 2 == 0 {
+            embodiment: if i.is_multiple_of(2) {
                 "human_hands".into()
             } else {
                 "aloha".into()
@@ -273,7 +273,7 @@ mod tests {
             action_mask: ActionMask::first(14 + i).unwrap(),
             hand_masks: vec![
                 HandMask {
-                    left: i % 2 == 0,
+                    left: i.is_multiple_of(2),
                     right: true
                 };
                 4

@@ -119,7 +119,7 @@ impl ObjectKind {
     /// checkerboard over (shape, colour), so every shape and every colour appears in robot
     /// data but only in some pairings. The others form the OOD-Object split.
     pub fn in_robot_data(self) -> bool {
-        (self.shape as usize + self.colour as usize) % 2 == 0
+        (self.shape as usize + self.colour as usize).is_multiple_of(2)
     }
 
     /// "red cube".

@@ -148,7 +148,7 @@ pub fn generate_clip(
     config: &HumanDemoConfig,
 ) -> Result<HumanClip> {
     let scene = Scene::sample(seed, Split::Id, audience);
-    let mut rng = StdRng::seed_from_u64(seed ^ 0x00ba_5e_d0_u64.rotate_left(17));
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x00ba_5ed0_u64.rotate_left(17));
     let target = scene.target_object().position;
     let hand = if target.x > 0.03 || (target.x > -0.03 && rng.random_bool(0.5)) {
         Hand::Right
@@ -246,9 +246,9 @@ pub fn generate_clip(
         0.0,
     );
     let phase: [f64; 3] = [
-        rng.random_range(0.0..6.28),
-        rng.random_range(0.0..6.28),
-        rng.random_range(0.0..6.28),
+        rng.random_range(0.0..std::f64::consts::TAU),
+        rng.random_range(0.0..std::f64::consts::TAU),
+        rng.random_range(0.0..std::f64::consts::TAU),
     ];
     let head = |t: f64| -> Result<Isometry3<f64>> {
         let a = config.head_motion_m;

@@ -208,10 +208,7 @@ fn cuboid(origin: V3, dir: V3, centre: V3, axes: &Matrix3<f32>, half: V3) -> Opt
         return None;
     }
     let normal = axes.column(near_axis) * near_sign;
-    Some(Hit {
-        t: t_near,
-        normal: normal.into(),
-    })
+    Some(Hit { t: t_near, normal })
 }
 
 #[cfg(test)]

@@ -41,6 +41,8 @@ pub struct Renderer {
     intrinsics: PinholeIntrinsics,
     /// Unit ray through each pixel centre, in the camera frame.
     camera_rays: Vec<V3>,
+    /// The same rays in the world frame, recomputed once per frame.
+    world_rays: Vec<V3>,
     depth: Vec<f32>,
     hit_body: Vec<u32>,
     normals: Vec<V3>,
@@ -63,6 +65,7 @@ impl Renderer {
         Ok(Renderer {
             intrinsics,
             camera_rays,
+            world_rays: vec![V3::zeros(); n],
             depth: vec![0.0; n],
             hit_body: vec![NO_HIT; n],
             normals: vec![V3::zeros(); n],
@@ -90,6 +93,9 @@ impl Renderer {
         let eye: V3 = world_from_camera.translation.vector.cast::<f32>();
         let camera_from_world = world_from_camera.inverse();
 
+        for (world, camera) in self.world_rays.iter_mut().zip(&self.camera_rays) {
+            *world = rotation * camera;
+        }
         self.depth.fill(f32::INFINITY);
         self.hit_body.fill(NO_HIT);
         for (index, body) in bodies.iter().enumerate() {
@@ -97,13 +103,12 @@ impl Renderer {
             for y in y0..y1 {
                 for x in x0..x1 {
                     let i = y * w + x;
-                    let dir = rotation * self.camera_rays[i];
-                    if let Some(hit) = body.primitive.intersect(eye, dir) {
-                        if hit.t < self.depth[i] {
-                            self.depth[i] = hit.t;
-                            self.hit_body[i] = index as u32;
-                            self.normals[i] = hit.normal;
-                        }
+                    if let Some(hit) = body.primitive.intersect(eye, self.world_rays[i])
+                        && hit.t < self.depth[i]
+                    {
+                        self.depth[i] = hit.t;
+                        self.hit_body[i] = index as u32;
+                        self.normals[i] = hit.normal;
                     }
                 }
             }
@@ -118,7 +123,7 @@ impl Renderer {
         let mut image = Image::black(size);
         let data = image.data_mut();
         for i in 0..w * h {
-            let dir = rotation * self.camera_rays[i];
+            let dir = self.world_rays[i];
             let rgb = if self.hit_body[i] != NO_HIT {
                 let body = &bodies[self.hit_body[i] as usize];
                 shade(body.albedo, self.normals[i], light, &stage.lighting, 1.0)
@@ -148,32 +153,59 @@ impl Renderer {
         image
     }
 
-    /// Pixel rectangle `(x0, x1, y0, y1)` (exclusive ends) that can contain the primitive.
+    /// Pixel rectangle `(x0, x1, y0, y1)` (exclusive ends) that can contain the primitive:
+    /// the projection of its bounding sphere, or for long shapes (capsules, cylinders) the
+    /// union of the projections of spheres around both ends, which is much tighter.
     fn screen_rect(
         &self,
         primitive: &Primitive,
         camera_from_world: &Isometry3<f64>,
     ) -> (usize, usize, usize, usize) {
+        let spheres = match *primitive {
+            Primitive::Capsule { a, b, radius } | Primitive::Cylinder { a, b, radius } => {
+                [(a, radius), (b, radius)]
+            }
+            _ => {
+                let s = primitive.bounding_sphere();
+                [s, s]
+            }
+        };
+        let [ra, rb] = spheres.map(|(c, r)| self.sphere_rect(c, r, camera_from_world));
+        match (ra, rb) {
+            (Some(a), Some(b)) => (a.0.min(b.0), a.1.max(b.1), a.2.min(b.2), a.3.max(b.3)),
+            _ => (
+                0,
+                self.intrinsics.size.width as usize,
+                0,
+                self.intrinsics.size.height as usize,
+            ),
+        }
+    }
+
+    /// Pixel rectangle of a sphere's projection, `None` when the sphere reaches the camera
+    /// plane (then anything may be covered).
+    fn sphere_rect(
+        &self,
+        centre: V3,
+        radius: f32,
+        camera_from_world: &Isometry3<f64>,
+    ) -> Option<(usize, usize, usize, usize)> {
         let size = self.intrinsics.size;
-        let full = (0, size.width as usize, 0, size.height as usize);
-        let (centre, radius) = primitive.bounding_sphere();
         let c = camera_from_world * Point3::from(centre.cast::<f64>());
         let r = f64::from(radius);
         if c.z - r < 0.02 {
-            return full;
+            return None;
         }
-        let Some(p) = self.intrinsics.project(&c) else {
-            return full;
-        };
+        let p = self.intrinsics.project(&c)?;
         // The projected radius of a sphere is at most f * r / (z - r).
         let rp = self.intrinsics.fx.max(self.intrinsics.fy) * r / (c.z - r) + 1.0;
         let clamp = |v: f64, max: u32| v.clamp(0.0, f64::from(max)) as usize;
-        (
+        Some((
             clamp(f64::from(p.x) - rp, size.width),
             clamp(f64::from(p.x) + rp + 1.0, size.width),
             clamp(f64::from(p.y) - rp, size.height),
             clamp(f64::from(p.y) + rp + 1.0, size.height),
-        )
+        ))
     }
 }
 

@@ -23,6 +23,14 @@ const GREEN: [u8; 3] = [40, 220, 60];
 const BLUE: [u8; 3] = [40, 90, 255];
 const YELLOW: [u8; 3] = [255, 220, 0];
 
+/// Points far outside the image (a hand right below the camera projects to thousands of
+/// pixels away) would draw meaningless lines across the tile.
+fn near_image(p: &GazePoint, renderer: &Renderer) -> bool {
+    let size = renderer.intrinsics().size;
+    let (w, h) = (size.width as f32, size.height as f32);
+    p.x > -0.5 * w && p.x < 1.5 * w && p.y > -0.5 * h && p.y < 1.5 * h
+}
+
 fn scaled(p: GazePoint) -> GazePoint {
     GazePoint::new(p.x * SCALE as f32, p.y * SCALE as f32)
 }
@@ -62,6 +70,7 @@ pub fn world_preview(
                     .intrinsics()
                     .project(&(camera_from_world * Point3::from(pinch.translation.vector)))
             })
+            .filter(|p| near_image(p, renderer))
             .map(scaled)
             .collect();
         draw_polyline(&mut tile, &path, GREEN);
@@ -97,6 +106,7 @@ fn human_tile(clip: &HumanClip, renderer: &mut Renderer) -> Image {
                 .intrinsics()
                 .project(&(camera_from_world * f.hand.wrist_position))
         })
+        .filter(|p| near_image(p, renderer))
         .map(scaled)
         .collect();
     draw_polyline(&mut tile, &path, BLUE);

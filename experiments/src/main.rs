@@ -29,6 +29,13 @@ enum Command {
         /// The TOML file to check.
         file: PathBuf,
     },
+    /// Run the scripted expert and a random policy in closed loop on every GazeWorld split
+    /// (trial counts and seeds from the config's `[eval]`), as a check of the world.
+    EvalScripted {
+        /// Experiment TOML file.
+        #[arg(long)]
+        config: PathBuf,
+    },
     /// Generate the GazeWorld demonstrations of a config's `[world]` section.
     Gen {
         /// Experiment TOML file.
@@ -52,6 +59,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Embodiments { joints } => commands::embodiments::run(&registry, joints),
         Command::CheckConfig { file } => commands::check_config::run(&registry, &file),
+        Command::EvalScripted { config } => commands::eval_scripted::run(&registry, &config),
         Command::Gen {
             config,
             preview,

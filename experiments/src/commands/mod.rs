@@ -2,4 +2,5 @@
 
 pub mod check_config;
 pub mod embodiments;
+pub mod eval_scripted;
 pub mod gen_data;

@@ -1,5 +1,19 @@
 //! # vlia-backbones
 //!
-//! The VLM side of VLIA: SigLIP-style vision tower, projector, Gemma-style decoder with a
-//! KV cache, PaliGemma composition and checkpoint import. Empty until the model issue
-//! lands; the crate exists so the workspace has its final shape.
+//! The VLM side of VLIA, in Burn: a SigLIP-style vision tower ([`siglip`]), a Gemma-style
+//! decoder with grouped-query attention, rotate-half RoPE, Gemma RMSNorm and a KV cache
+//! ([`gemma`], [`rms_norm`], [`rotary`], [`kv_cache`]), their PaliGemma composition with
+//! presets from `tiny` to `paligemma-3b-224` ([`paligemma`]), and block-causal
+//! (prefix-LM) masks ([`mask`]).
+
+pub mod attention;
+pub mod gemma;
+pub mod kv_cache;
+pub mod mask;
+pub mod paligemma;
+pub mod rms_norm;
+pub mod rotary;
+pub mod siglip;
+
+pub use kv_cache::KvCache;
+pub use paligemma::{PaliGemma, PaliGemmaConfig};

@@ -1,0 +1,107 @@
+//! PaliGemma: a SigLIP vision tower, a linear projector into the decoder's width, and a
+//! Gemma decoder. Image tokens and text tokens form a prefix with bidirectional
+//! attention; what follows is causal.
+
+use burn::nn::{Linear, LinearConfig};
+use burn::prelude::*;
+
+use vlia_core::config::ModelPreset;
+
+use crate::gemma::{Gemma, GemmaConfig};
+use crate::kv_cache::KvCache;
+use crate::siglip::{Siglip, SiglipConfig};
+
+/// Sizes of a PaliGemma-style VLM.
+#[derive(Config, Debug, PartialEq)]
+pub struct PaliGemmaConfig {
+    pub vision: SiglipConfig,
+    pub decoder: GemmaConfig,
+}
+
+impl PaliGemmaConfig {
+    /// For unit tests: about a second per forward pass on one core at most.
+    pub fn tiny(vocab_size: usize) -> Self {
+        PaliGemmaConfig {
+            vision: SiglipConfig::new(32, 8, 48, 2, 96, 2),
+            decoder: GemmaConfig::new(vocab_size, 64, 2, 128, 2, 1, 32),
+        }
+    }
+
+    /// The embedded default: 64x64 images in 8x8 patches; vision width 192, depth 4,
+    /// 3 heads, MLP 768; decoder width 256, depth 4, 4 heads, 1 KV head, head_dim 64,
+    /// MLP 1024.
+    pub fn small(vocab_size: usize) -> Self {
+        PaliGemmaConfig {
+            vision: SiglipConfig::new(64, 8, 192, 4, 768, 3),
+            decoder: GemmaConfig::new(vocab_size, 256, 4, 1024, 4, 1, 64),
+        }
+    }
+
+    /// PaliGemma-3B-224: SigLIP So400m/14 and Gemma-2B.
+    pub fn paligemma_3b_224() -> Self {
+        PaliGemmaConfig {
+            vision: SiglipConfig::new(224, 14, 1152, 27, 4304, 16),
+            decoder: GemmaConfig::new(257_216, 2048, 18, 16384, 8, 1, 256),
+        }
+    }
+
+    /// The preset named in a config (`paligemma-3b-224` keeps its own vocabulary).
+    pub fn from_preset(preset: ModelPreset, vocab_size: usize) -> Self {
+        match preset {
+            ModelPreset::Tiny => Self::tiny(vocab_size),
+            ModelPreset::Small => Self::small(vocab_size),
+            ModelPreset::PaliGemma3b224 => Self::paligemma_3b_224(),
+        }
+    }
+
+    pub fn init(&self, device: &Device) -> PaliGemma {
+        PaliGemma {
+            vision: self.vision.init(device),
+            projector: LinearConfig::new(self.vision.width, self.decoder.width).init(device),
+            decoder: self.decoder.init(device),
+        }
+    }
+}
+
+/// The VLM.
+#[derive(Module, Debug)]
+pub struct PaliGemma {
+    pub vision: Siglip,
+    pub projector: Linear,
+    pub decoder: Gemma,
+}
+
+impl PaliGemma {
+    /// Image tokens as decoder input embeddings. They are divided by sqrt(width) here
+    /// because the decoder multiplies every input embedding by sqrt(width), which leaves
+    /// the projector's output itself entering the first block (as HF does).
+    ///
+    /// # Shapes
+    /// - pixels: `[batch, 3, H, W]` in [-1, 1] -> `[batch, patches, width]`
+    pub fn image_embeddings(&self, pixels: Tensor<4>) -> Tensor<3> {
+        let width = self.decoder.width as f64;
+        self.projector.forward(self.vision.forward(pixels)) / width.sqrt()
+    }
+
+    /// The prefix `[image tokens][text tokens]` as input embeddings.
+    ///
+    /// # Shapes
+    /// - pixels: `[batch, 3, H, W]`; text: `[batch, T]` -> `[batch, patches + T, width]`
+    pub fn prefix_embeddings(&self, pixels: Tensor<4>, text: Tensor<2, Int>) -> Tensor<3> {
+        Tensor::cat(
+            vec![self.image_embeddings(pixels), self.decoder.embed(text)],
+            1,
+        )
+    }
+
+    /// Runs `embeds` through the decoder (see [`Gemma::forward`]).
+    pub fn decode(
+        &self,
+        embeds: Tensor<3>,
+        positions: Tensor<2, Int>,
+        mask: Option<Tensor<4, Bool>>,
+        cache: Option<KvCache>,
+    ) -> (Tensor<3>, KvCache) {
+        self.decoder.forward(embeds, positions, mask, cache)
+    }
+}

@@ -1,0 +1,66 @@
+//! Rotary position embeddings in the rotate-half convention of HF Gemma: the head
+//! dimension is split into two halves `(x1, x2)` rotated as `(x1 cos - x2 sin,
+//! x2 cos + x1 sin)` with frequency `base^(-2i/d)` for index `i` of each half. Burn's
+//! `nn::RotaryEncoding` rotates interleaved pairs instead, which does not match
+//! checkpoints.
+
+use burn::prelude::*;
+
+/// Applies RoPE to `x` at integer `positions`.
+///
+/// # Shapes
+/// - x: `[batch, heads, seq, head_dim]` (head_dim even)
+/// - positions: `[batch, seq]`
+/// - output: like `x`
+pub fn apply_rotary(x: Tensor<4>, positions: Tensor<2, Int>, base: f64) -> Tensor<4> {
+    let [b, _h, s, d] = x.dims();
+    let half = d / 2;
+    let device = x.device();
+    let inv_freq: Vec<f32> = (0..half)
+        .map(|i| (base.powf(-2.0 * i as f64 / d as f64)) as f32)
+        .collect();
+    let inv_freq = Tensor::<1>::from_floats(inv_freq.as_slice(), &device).reshape([1, 1, half]);
+    let angles = positions.float().reshape([b, s, 1]).mul(inv_freq); // [b, s, half]
+    let angles = Tensor::cat(vec![angles.clone(), angles], 2).reshape([b, 1, s, d]);
+    let (cos, sin) = (angles.clone().cos(), angles.sin());
+    let x1 = x.clone().narrow(3, 0, half);
+    let x2 = x.clone().narrow(3, half, half);
+    let rotated = Tensor::cat(vec![x2.neg(), x1], 3);
+    x.mul(cos) + rotated.mul(sin)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_preserves_norms_and_relative_angles() {
+        let device = Device::flex();
+        let x = Tensor::<4>::random(
+            [1, 1, 2, 8],
+            burn::tensor::Distribution::Normal(0.0, 1.0),
+            &device,
+        );
+        // The same vector at positions (3, 5) and (10, 12): equal dot products.
+        let q = x.clone().narrow(2, 0, 1);
+        let pair = Tensor::cat(vec![q.clone(), q], 2);
+        let dot = |p: [i64; 2]| {
+            let pos = Tensor::<2, Int>::from_ints([p], &device);
+            let r = apply_rotary(pair.clone(), pos, 10000.0);
+            (r.clone().narrow(2, 0, 1) * r.narrow(2, 1, 1))
+                .sum()
+                .into_scalar::<f32>()
+        };
+        assert!((dot([3, 5]) - dot([10, 12])).abs() < 1e-4);
+        let pos = Tensor::<2, Int>::from_ints([[0, 7]], &device);
+        let r = apply_rotary(x.clone(), pos, 10000.0);
+        let norm = |t: Tensor<4>| t.powf_scalar(2.0).sum().into_scalar::<f32>();
+        assert!((norm(r.clone()) - norm(x.clone())).abs() < 1e-3);
+        // Position 0 is the identity.
+        let first = (r.narrow(2, 0, 1) - x.narrow(2, 0, 1))
+            .abs()
+            .max()
+            .into_scalar::<f32>();
+        assert!(first < 1e-6);
+    }
+}

@@ -1,0 +1,120 @@
+//! A SigLIP-style vision tower: a patch-embedding convolution, a learned position
+//! embedding, pre-LayerNorm transformer blocks with a tanh-GELU MLP, and a final
+//! LayerNorm. Reads like HF `modeling_siglip.py`.
+
+use burn::module::Param;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::prelude::*;
+use burn::tensor::activation::gelu_approximate;
+
+use crate::attention::{attend, merge_heads, split_heads};
+
+/// Sizes of a SigLIP vision tower.
+#[derive(Config, Debug, PartialEq)]
+pub struct SiglipConfig {
+    /// Square input side, pixels.
+    pub image_size: usize,
+    /// Square patch side, pixels.
+    pub patch_size: usize,
+    pub width: usize,
+    pub depth: usize,
+    pub mlp_dim: usize,
+    pub num_heads: usize,
+    #[config(default = 1e-6)]
+    pub layer_norm_eps: f64,
+}
+
+impl SiglipConfig {
+    /// Patches (= image tokens) per image.
+    pub fn num_patches(&self) -> usize {
+        (self.image_size / self.patch_size).pow(2)
+    }
+
+    pub fn init(&self, device: &Device) -> Siglip {
+        let norm = LayerNormConfig::new(self.width).with_epsilon(self.layer_norm_eps);
+        let linear = |i, o| LinearConfig::new(i, o).init(device);
+        Siglip {
+            patch_embedding: Conv2dConfig::new([3, self.width], [self.patch_size, self.patch_size])
+                .with_stride([self.patch_size, self.patch_size])
+                .init(device),
+            position_embedding: Param::from_tensor(Tensor::random(
+                [self.num_patches(), self.width],
+                burn::tensor::Distribution::Normal(0.0, 0.02),
+                device,
+            )),
+            layers: (0..self.depth)
+                .map(|_| SiglipLayer {
+                    layer_norm1: norm.init(device),
+                    q_proj: linear(self.width, self.width),
+                    k_proj: linear(self.width, self.width),
+                    v_proj: linear(self.width, self.width),
+                    out_proj: linear(self.width, self.width),
+                    layer_norm2: norm.init(device),
+                    fc1: linear(self.width, self.mlp_dim),
+                    fc2: linear(self.mlp_dim, self.width),
+                    num_heads: self.num_heads,
+                })
+                .collect(),
+            post_layernorm: norm.init(device),
+        }
+    }
+}
+
+/// One pre-norm encoder block.
+#[derive(Module, Debug)]
+pub struct SiglipLayer {
+    pub layer_norm1: LayerNorm,
+    pub q_proj: Linear,
+    pub k_proj: Linear,
+    pub v_proj: Linear,
+    pub out_proj: Linear,
+    pub layer_norm2: LayerNorm,
+    pub fc1: Linear,
+    pub fc2: Linear,
+    pub num_heads: usize,
+}
+
+impl SiglipLayer {
+    /// # Shapes
+    /// - x: `[batch, patches, width]` -> same
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        let width = x.dims()[2];
+        let head_dim = width / self.num_heads;
+        let h = self.layer_norm1.forward(x.clone());
+        let q = split_heads(self.q_proj.forward(h.clone()), self.num_heads, head_dim);
+        let k = split_heads(self.k_proj.forward(h.clone()), self.num_heads, head_dim);
+        let v = split_heads(self.v_proj.forward(h), self.num_heads, head_dim);
+        let x = x + self.out_proj.forward(merge_heads(attend(q, k, v, None)));
+        let h = self.fc2.forward(gelu_approximate(
+            self.fc1.forward(self.layer_norm2.forward(x.clone())),
+        ));
+        x + h
+    }
+}
+
+/// The vision tower.
+#[derive(Module, Debug)]
+pub struct Siglip {
+    pub patch_embedding: Conv2d,
+    /// `[patches, width]`.
+    pub position_embedding: Param<Tensor<2>>,
+    pub layers: Vec<SiglipLayer>,
+    pub post_layernorm: LayerNorm,
+}
+
+impl Siglip {
+    /// # Shapes
+    /// - pixels: `[batch, 3, image_size, image_size]` in [-1, 1]
+    /// - output: `[batch, patches, width]`
+    pub fn forward(&self, pixels: Tensor<4>) -> Tensor<3> {
+        let patches = self.patch_embedding.forward(pixels); // [b, w, h', w']
+        let [b, w, ph, pw] = patches.dims();
+        let mut x = patches.reshape([b, w, ph * pw]).swap_dims(1, 2)
+            + self.position_embedding.val().unsqueeze_dim(0);
+        for layer in &self.layers {
+            x = layer.forward(x);
+        }
+        self.post_layernorm.forward(x)
+    }
+}

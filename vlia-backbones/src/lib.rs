@@ -4,10 +4,15 @@
 //! decoder with grouped-query attention, rotate-half RoPE, Gemma RMSNorm and a KV cache
 //! ([`gemma`], [`rms_norm`], [`rotary`], [`kv_cache`]), their PaliGemma composition with
 //! presets from `tiny` to `paligemma-3b-224` ([`paligemma`]), and block-causal
-//! (prefix-LM) masks ([`mask`]).
+//! (prefix-LM) masks ([`mask`]), and import of Hugging Face PaliGemma checkpoints
+//! ([`hf_config`], [`hf_import`], [`hf_logits`]).
 
 pub mod attention;
+pub mod error;
 pub mod gemma;
+pub mod hf_config;
+pub mod hf_import;
+pub mod hf_logits;
 pub mod kv_cache;
 pub mod mask;
 pub mod paligemma;
@@ -15,5 +20,6 @@ pub mod rms_norm;
 pub mod rotary;
 pub mod siglip;
 
+pub use error::BackboneError;
 pub use kv_cache::KvCache;
 pub use paligemma::{PaliGemma, PaliGemmaConfig};

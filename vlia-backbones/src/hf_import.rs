@@ -1,0 +1,270 @@
+//! Loading Hugging Face PaliGemma safetensors checkpoints into the Burn modules.
+//!
+//! Three key layouts are accepted (see REFERENCE.md 5): Google's published names
+//! (`vision_tower.vision_model.*`, `language_model.model.*`), the names transformers 5.x
+//! writes (`vision_tower.embeddings.*`, ...) and its in-memory names (`model.*`,
+//! `lm_head.weight`). All are reduced to one canonical form first. Every problem is
+//! collected, so one error lists all missing, unexpected and mis-shaped keys.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use burn::module::Param;
+use burn::prelude::*;
+use burn::tensor::DType;
+use safetensors::{Dtype, SafeTensors};
+
+use crate::error::{BackboneError, Result};
+use crate::gemma::Gemma;
+use crate::hf_config::{HfPaliGemmaConfig, read_hf_config};
+use crate::paligemma::PaliGemma;
+use crate::siglip::Siglip;
+
+/// The canonical name of a checkpoint key: without `model.`, `vision_model.` or the
+/// language model's inner `model.`.
+pub fn canonical_key(key: &str) -> String {
+    let k = key.strip_prefix("model.").unwrap_or(key);
+    let k = k.replacen("vision_tower.vision_model.", "vision_tower.", 1);
+    let k = k.replacen("language_model.model.", "language_model.", 1);
+    if k == "language_model.lm_head.weight" {
+        "lm_head.weight".to_string()
+    } else {
+        k
+    }
+}
+
+/// The tensors of a checkpoint by canonical name, handing each out once and recording
+/// every problem.
+struct Weights {
+    tensors: BTreeMap<String, (String, TensorData)>,
+    used: BTreeSet<String>,
+    missing: Vec<String>,
+    mis_shaped: Vec<(String, Vec<usize>, Vec<usize>)>,
+    device: Device,
+}
+
+impl Weights {
+    fn read(path: &Path, device: &Device) -> Result<Self> {
+        let bad = |message: String| BackboneError::BadFile {
+            path: path.to_path_buf(),
+            message,
+        };
+        let bytes = std::fs::read(path).map_err(|source| BackboneError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let file = SafeTensors::deserialize(&bytes)
+            .map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+        let mut tensors = BTreeMap::new();
+        for (key, view) in file.tensors() {
+            let dtype = match view.dtype() {
+                Dtype::F32 => DType::F32,
+                Dtype::F16 => DType::F16,
+                Dtype::BF16 => DType::BF16,
+                other => {
+                    return Err(bad(format!(
+                        "tensor `{key}` has dtype {other:?}; only f32, f16 and bf16 are read"
+                    )));
+                }
+            };
+            let data =
+                TensorData::from_bytes_vec(view.data().to_vec(), view.shape().to_vec(), dtype)
+                    .convert::<f32>();
+            if let Some((previous, _)) = tensors.insert(canonical_key(&key), (key.clone(), data)) {
+                return Err(bad(format!(
+                    "keys `{previous}` and `{key}` name the same weight"
+                )));
+            }
+        }
+        Ok(Weights {
+            tensors,
+            used: BTreeSet::new(),
+            missing: Vec::new(),
+            mis_shaped: Vec::new(),
+            device: device.clone(),
+        })
+    }
+
+    /// The tensor `name` with the PyTorch shape `shape`, or `None` (recorded) if absent or
+    /// mis-shaped.
+    fn take<const D: usize>(&mut self, name: &str, shape: [usize; D]) -> Option<Tensor<D>> {
+        let Some((original, data)) = self.tensors.get(name) else {
+            self.missing.push(name.to_string());
+            return None;
+        };
+        self.used.insert(name.to_string());
+        if data.shape().as_slice() != shape {
+            self.mis_shaped
+                .push((original.clone(), shape.to_vec(), data.shape().to_vec()));
+            return None;
+        }
+        Some(Tensor::<D>::from_data(data.clone(), &self.device))
+    }
+
+    /// Sets `param` from `name` (PyTorch shape of the current parameter).
+    fn set<const D: usize>(&mut self, param: &mut Param<Tensor<D>>, name: &str) {
+        let shape = param.val().dims();
+        if let Some(t) = self.take(name, shape) {
+            *param = Param::from_tensor(t);
+        }
+    }
+
+    /// A Linear's weight (stored `[out, in]` by PyTorch, `[in, out]` by Burn) and bias.
+    fn linear(&mut self, linear: &mut burn::nn::Linear, prefix: &str) {
+        let [d_in, d_out] = linear.weight.val().dims();
+        if let Some(w) = self.take(&format!("{prefix}.weight"), [d_out, d_in]) {
+            linear.weight = Param::from_tensor(w.transpose());
+        }
+        if let Some(bias) = linear.bias.as_mut() {
+            self.set(bias, &format!("{prefix}.bias"));
+        }
+    }
+
+    fn layer_norm(&mut self, norm: &mut burn::nn::LayerNorm, prefix: &str) {
+        self.set(&mut norm.gamma, &format!("{prefix}.weight"));
+        if let Some(beta) = norm.beta.as_mut() {
+            self.set(beta, &format!("{prefix}.bias"));
+        }
+    }
+
+    fn finish(self, path: &Path) -> Result<()> {
+        // A tied lm_head may be stored or not; it is never a separate weight here.
+        let unexpected: Vec<String> = self
+            .tensors
+            .iter()
+            .filter(|(name, _)| !self.used.contains(*name) && name.as_str() != "lm_head.weight")
+            .map(|(_, (original, _))| original.clone())
+            .collect();
+        if self.missing.is_empty() && unexpected.is_empty() && self.mis_shaped.is_empty() {
+            return Ok(());
+        }
+        Err(BackboneError::WeightMismatch {
+            path: path.to_path_buf(),
+            missing: self.missing,
+            unexpected,
+            mis_shaped: self.mis_shaped,
+        })
+    }
+}
+
+fn load_vision(w: &mut Weights, v: &mut Siglip) {
+    w.set(
+        &mut v.patch_embedding.weight,
+        "vision_tower.embeddings.patch_embedding.weight",
+    );
+    if let Some(bias) = v.patch_embedding.bias.as_mut() {
+        w.set(bias, "vision_tower.embeddings.patch_embedding.bias");
+    }
+    w.set(
+        &mut v.position_embedding,
+        "vision_tower.embeddings.position_embedding.weight",
+    );
+    for (i, layer) in v.layers.iter_mut().enumerate() {
+        let p = format!("vision_tower.encoder.layers.{i}");
+        w.layer_norm(&mut layer.layer_norm1, &format!("{p}.layer_norm1"));
+        w.linear(&mut layer.q_proj, &format!("{p}.self_attn.q_proj"));
+        w.linear(&mut layer.k_proj, &format!("{p}.self_attn.k_proj"));
+        w.linear(&mut layer.v_proj, &format!("{p}.self_attn.v_proj"));
+        w.linear(&mut layer.out_proj, &format!("{p}.self_attn.out_proj"));
+        w.layer_norm(&mut layer.layer_norm2, &format!("{p}.layer_norm2"));
+        w.linear(&mut layer.fc1, &format!("{p}.mlp.fc1"));
+        w.linear(&mut layer.fc2, &format!("{p}.mlp.fc2"));
+    }
+    w.layer_norm(&mut v.post_layernorm, "vision_tower.post_layernorm");
+}
+
+fn load_decoder(w: &mut Weights, d: &mut Gemma) {
+    w.set(
+        &mut d.embed_tokens.weight,
+        "language_model.embed_tokens.weight",
+    );
+    for (i, layer) in d.layers.iter_mut().enumerate() {
+        let p = format!("language_model.layers.{i}");
+        w.set(
+            &mut layer.input_layernorm.weight,
+            &format!("{p}.input_layernorm.weight"),
+        );
+        w.linear(
+            &mut layer.attention.q_proj,
+            &format!("{p}.self_attn.q_proj"),
+        );
+        w.linear(
+            &mut layer.attention.k_proj,
+            &format!("{p}.self_attn.k_proj"),
+        );
+        w.linear(
+            &mut layer.attention.v_proj,
+            &format!("{p}.self_attn.v_proj"),
+        );
+        w.linear(
+            &mut layer.attention.o_proj,
+            &format!("{p}.self_attn.o_proj"),
+        );
+        w.set(
+            &mut layer.post_attention_layernorm.weight,
+            &format!("{p}.post_attention_layernorm.weight"),
+        );
+        w.linear(&mut layer.mlp.gate_proj, &format!("{p}.mlp.gate_proj"));
+        w.linear(&mut layer.mlp.up_proj, &format!("{p}.mlp.up_proj"));
+        w.linear(&mut layer.mlp.down_proj, &format!("{p}.mlp.down_proj"));
+    }
+    w.set(&mut d.norm.weight, "language_model.norm.weight");
+}
+
+/// Loads `model.safetensors` with the architecture of `config`.
+pub fn load_paligemma_weights(
+    path: &Path,
+    config: &HfPaliGemmaConfig,
+    device: &Device,
+) -> Result<PaliGemma> {
+    let mut weights = Weights::read(path, device)?;
+    let mut model = config.model.init(device);
+    load_vision(&mut weights, &mut model.vision);
+    weights.linear(&mut model.projector, "multi_modal_projector.linear");
+    load_decoder(&mut weights, &mut model.decoder);
+    weights.finish(path)?;
+    Ok(model)
+}
+
+/// Loads a checkpoint directory as HF writes it (`model.safetensors` + `config.json`).
+pub fn load_hf_paligemma(dir: &Path, device: &Device) -> Result<(PaliGemma, HfPaliGemmaConfig)> {
+    let config = read_hf_config(&dir.join("config.json"))?;
+    let model = load_paligemma_weights(&dir.join("model.safetensors"), &config, device)?;
+    Ok((model, config))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn all_three_key_layouts_reduce_to_one_name() {
+        for key in [
+            "vision_tower.vision_model.encoder.layers.3.mlp.fc1.weight",
+            "vision_tower.encoder.layers.3.mlp.fc1.weight",
+            "model.vision_tower.encoder.layers.3.mlp.fc1.weight",
+        ] {
+            assert_eq!(
+                canonical_key(key),
+                "vision_tower.encoder.layers.3.mlp.fc1.weight"
+            );
+        }
+        for key in [
+            "language_model.model.layers.0.mlp.up_proj.weight",
+            "model.language_model.layers.0.mlp.up_proj.weight",
+        ] {
+            assert_eq!(
+                canonical_key(key),
+                "language_model.layers.0.mlp.up_proj.weight"
+            );
+        }
+        assert_eq!(
+            canonical_key("model.multi_modal_projector.linear.bias"),
+            "multi_modal_projector.linear.bias"
+        );
+        assert_eq!(
+            canonical_key("language_model.lm_head.weight"),
+            "lm_head.weight"
+        );
+    }
+}

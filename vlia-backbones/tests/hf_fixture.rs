@@ -1,0 +1,175 @@
+//! VLIA's PaliGemma against Hugging Face transformers on a tiny random checkpoint made by
+//! `fixtures/make_tiny_paligemma.py` (committed with its outputs). Tolerance: 1e-4
+//! absolute on every logit.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use safetensors::SafeTensors;
+use vlia_backbones::hf_import::{canonical_key, load_hf_paligemma};
+use vlia_backbones::hf_logits::{hf_logits, paligemma_logits};
+
+fn fixture() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/tiny_paligemma")
+}
+
+fn read_f32(path: &Path, name: &str) -> (Vec<f32>, Vec<usize>) {
+    let bytes = std::fs::read(path).unwrap();
+    let file = SafeTensors::deserialize(&bytes).unwrap();
+    let t = file.tensor(name).unwrap();
+    let values = t
+        .data()
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    (values, t.shape().to_vec())
+}
+
+fn inputs(device: &Device) -> (Tensor<4>, Tensor<2, Int>) {
+    let path = fixture().join("inputs.safetensors");
+    let (pixels, shape) = read_f32(&path, "pixel_values");
+    let pixels = Tensor::<1>::from_floats(pixels.as_slice(), device)
+        .reshape([shape[0], shape[1], shape[2], shape[3]]);
+    let bytes = std::fs::read(&path).unwrap();
+    let file = SafeTensors::deserialize(&bytes).unwrap();
+    let ids = file.tensor("input_ids").unwrap();
+    let shape = ids.shape().to_vec();
+    let values: Vec<i64> = ids
+        .data()
+        .chunks_exact(8)
+        .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    (
+        pixels,
+        Tensor::<1, Int>::from_ints(values.as_slice(), device).reshape([shape[0], shape[1]]),
+    )
+}
+
+#[test]
+fn logits_match_transformers() {
+    let device = Device::flex();
+    let (pixels, ids) = inputs(&device);
+    let logits = hf_logits(&fixture(), pixels, ids).unwrap();
+    let (expected, shape) = read_f32(&fixture().join("logits.safetensors"), "logits");
+    assert_eq!(logits.dims().to_vec(), shape);
+    let got: Vec<f32> = logits.into_data().try_to_vec().unwrap();
+    let worst = got
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    println!("max |logit difference| vs transformers = {worst:e}");
+    assert!(worst < 1e-4, "max |logit difference| = {worst}");
+}
+
+#[test]
+fn every_key_layout_loads_to_the_same_logits() {
+    // Rewrite the fixture's keys into Google's published layout and into transformers'
+    // in-memory layout; both must load and agree with the original.
+    let device = Device::flex();
+    let dir = std::env::temp_dir().join(format!("vlia-hf-layouts-{}", std::process::id()));
+    let bytes = std::fs::read(fixture().join("model.safetensors")).unwrap();
+    let file = SafeTensors::deserialize(&bytes).unwrap();
+    let google = |k: &str| {
+        let c = canonical_key(k);
+        c.replacen("vision_tower.", "vision_tower.vision_model.", 1)
+            .replacen("language_model.", "language_model.model.", 1)
+    };
+    let in_memory = |k: &str| {
+        let c = canonical_key(k);
+        format!("model.{c}")
+    };
+    let (pixels, ids) = inputs(&device);
+    let (reference, config) = load_hf_paligemma(&fixture(), &device).unwrap();
+    let expected: Vec<f32> = paligemma_logits(
+        &reference,
+        config.image_token_index,
+        pixels.clone(),
+        ids.clone(),
+    )
+    .unwrap()
+    .into_data()
+    .try_to_vec()
+    .unwrap();
+    for (name, rename) in [
+        ("google", &google as &dyn Fn(&str) -> String),
+        ("in_memory", &in_memory),
+    ] {
+        let layout_dir = dir.join(name);
+        std::fs::create_dir_all(&layout_dir).unwrap();
+        std::fs::copy(
+            fixture().join("config.json"),
+            layout_dir.join("config.json"),
+        )
+        .unwrap();
+        let tensors: Vec<(String, safetensors::tensor::TensorView)> = file
+            .tensors()
+            .into_iter()
+            .map(|(k, v)| (rename(&k), v))
+            .collect();
+        std::fs::write(
+            layout_dir.join("model.safetensors"),
+            safetensors::serialize(tensors, None).unwrap(),
+        )
+        .unwrap();
+        let got: Vec<f32> = hf_logits(&layout_dir, pixels.clone(), ids.clone())
+            .unwrap()
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        assert_eq!(got, expected, "{name}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_mismatched_checkpoint_lists_every_problem() {
+    let device = Device::flex();
+    let dir = std::env::temp_dir().join(format!("vlia-hf-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(fixture().join("config.json"), dir.join("config.json")).unwrap();
+    let bytes = std::fs::read(fixture().join("model.safetensors")).unwrap();
+    let file = SafeTensors::deserialize(&bytes).unwrap();
+    let wrong_shape = vec![0u8; 4 * 7];
+    let mut tensors: Vec<(String, safetensors::tensor::TensorView)> = file
+        .tensors()
+        .into_iter()
+        .filter(|(k, _)| !k.ends_with("layers.1.mlp.up_proj.weight"))
+        .map(|(k, v)| {
+            if k.ends_with("multi_modal_projector.linear.bias") {
+                (
+                    k,
+                    safetensors::tensor::TensorView::new(
+                        safetensors::Dtype::F32,
+                        vec![7],
+                        &wrong_shape,
+                    )
+                    .unwrap(),
+                )
+            } else {
+                (k, v)
+            }
+        })
+        .collect();
+    tensors.push((
+        "vision_tower.head.probe.weight".into(),
+        safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![7], &wrong_shape)
+            .unwrap(),
+    ));
+    std::fs::write(
+        dir.join("model.safetensors"),
+        safetensors::serialize(tensors, None).unwrap(),
+    )
+    .unwrap();
+    let err = load_hf_paligemma(&dir, &device).unwrap_err().to_string();
+    assert!(
+        err.contains("missing keys (1): language_model.layers.1.mlp.up_proj.weight"),
+        "{err}"
+    );
+    assert!(
+        err.contains("unexpected keys (1): vision_tower.head.probe.weight"),
+        "{err}"
+    );
+    assert!(err.contains("mis-shaped: multi_modal_projector.linear.bias is [7] in the file, the config needs [48]"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

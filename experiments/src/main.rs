@@ -36,6 +36,23 @@ enum Command {
         #[arg(long)]
         config: PathBuf,
     },
+    /// Compute the language-model logits of a Hugging Face PaliGemma checkpoint with
+    /// VLIA's modules, to check a conversion against transformers.
+    HfLogits {
+        /// Folder with `model.safetensors` and `config.json` as HF writes them.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// safetensors with `pixel_values` (f32 [B, 3, H, W] in [-1, 1]) and `input_ids`
+        /// (i64 [B, S], image positions holding the config's image_token_index).
+        #[arg(long)]
+        inputs: PathBuf,
+        /// Where to write `logits` (f32 [B, S, vocab]).
+        #[arg(long)]
+        out: PathBuf,
+        /// Compute device: flex, ndarray or wgpu (the last two need their cargo features).
+        #[arg(long, default_value = "flex")]
+        device: vlia_core::DeviceChoice,
+    },
     /// Generate the GazeWorld demonstrations of a config's `[world]` section.
     Gen {
         /// Experiment TOML file.
@@ -60,6 +77,12 @@ fn main() -> ExitCode {
         Command::Embodiments { joints } => commands::embodiments::run(&registry, joints),
         Command::CheckConfig { file } => commands::check_config::run(&registry, &file),
         Command::EvalScripted { config } => commands::eval_scripted::run(&registry, &config),
+        Command::HfLogits {
+            checkpoint,
+            inputs,
+            out,
+            device,
+        } => commands::hf_logits::run(&checkpoint, &inputs, &out, device),
         Command::Gen {
             config,
             preview,

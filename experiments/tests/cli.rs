@@ -152,3 +152,46 @@ fn gen_writes_a_preview_and_samples_that_read_back() {
     assert!(read.iter().any(|s| s.embodiment == "aloha") && read.iter().any(|s| s.gaze.valid));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn hf_logits_reproduces_the_transformers_fixture() {
+    let fixture = workspace_root().join("vlia-backbones/fixtures/tiny_paligemma");
+    let out_path =
+        std::env::temp_dir().join(format!("vlia-hf-logits-{}.safetensors", std::process::id()));
+    let out = vlia(&[
+        "hf-logits",
+        "--checkpoint",
+        fixture.to_str().unwrap(),
+        "--inputs",
+        fixture.join("inputs.safetensors").to_str().unwrap(),
+        "--out",
+        out_path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let read = |path: &Path| -> Vec<f32> {
+        let bytes = std::fs::read(path).unwrap();
+        let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+        file.tensor("logits")
+            .unwrap()
+            .data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
+    };
+    let (got, expected) = (read(&out_path), read(&fixture.join("logits.safetensors")));
+    assert_eq!(got.len(), expected.len());
+    assert!(got.iter().zip(&expected).all(|(a, b)| (a - b).abs() < 1e-4));
+    std::fs::remove_file(&out_path).unwrap();
+    // A missing checkpoint is an error naming the file.
+    let out = vlia(&[
+        "hf-logits",
+        "--checkpoint",
+        "nowhere",
+        "--inputs",
+        "x",
+        "--out",
+        "y",
+    ]);
+    assert!(!out.status.success());
+    assert!(text(&out.stderr).contains("x:"), "{}", text(&out.stderr));
+}

@@ -4,3 +4,4 @@ pub mod check_config;
 pub mod embodiments;
 pub mod eval_scripted;
 pub mod gen_data;
+pub mod hf_logits;

@@ -19,6 +19,7 @@ pub mod paligemma;
 pub mod rms_norm;
 pub mod rotary;
 pub mod siglip;
+pub mod tokenizer;
 
 pub use error::BackboneError;
 pub use kv_cache::KvCache;

@@ -1,4 +1,9 @@
 //! # vlia-heads
 //!
-//! Intention heads, the flow-matching action expert and the composed VLIA model. Empty
-//! until the model issue lands; the crate exists so the workspace has its final shape.
+//! Intention heads (gaze binning variants, [`intention`]), the flow-matching action
+//! expert and the composed VLIA model.
+
+pub mod action_expert;
+pub mod intention;
+pub mod time_embedding;
+pub mod vlia;

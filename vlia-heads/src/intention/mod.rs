@@ -1,0 +1,182 @@
+//! Intention heads: how a gaze point becomes tokens the VLM predicts, chosen by config
+//! (`[model.intention_head] kind = ...`).
+
+mod axis_bins;
+mod grid_bins;
+mod loc_tokens;
+mod no_intention;
+
+use std::sync::Arc;
+
+use burn::prelude::*;
+use burn::tensor::activation::log_softmax;
+
+pub use axis_bins::AxisBins;
+pub use grid_bins::GridBins;
+pub use loc_tokens::LocTokens;
+pub use no_intention::NoIntention;
+use vlia_core::config::IntentionHeadConfig;
+use vlia_core::{CoreError, GazePoint, ImageSize, IntentionHead, Result};
+
+/// The head a config names.
+pub fn intention_head(config: &IntentionHeadConfig) -> Arc<dyn IntentionHead> {
+    match *config {
+        IntentionHeadConfig::AxisBins { bins } => Arc::new(AxisBins::new(bins)),
+        IntentionHeadConfig::GridBins { bins } => Arc::new(GridBins::new(bins)),
+        IntentionHeadConfig::LocTokens => Arc::new(LocTokens),
+        IntentionHeadConfig::None => Arc::new(NoIntention),
+    }
+}
+
+/// The bin of a coordinate `value` in `0..extent` split into `bins` equal bins; values
+/// outside the image fall into the border bins.
+pub(crate) fn bin_of(value: f32, extent: u32, bins: u32) -> u32 {
+    let u = value / extent as f32;
+    ((u * bins as f32).floor().max(0.0) as u32).min(bins - 1)
+}
+
+/// The centre of bin `b`, in pixels.
+pub(crate) fn bin_centre(b: u32, extent: u32, bins: u32) -> f32 {
+    (b as f32 + 0.5) / bins as f32 * extent as f32
+}
+
+pub(crate) fn check_point(gaze: GazePoint) -> Result<()> {
+    if !gaze.is_finite() {
+        return Err(CoreError::invalid(format!(
+            "cannot encode a non-finite gaze point {gaze:?}"
+        )));
+    }
+    Ok(())
+}
+
+pub(crate) fn check_tokens(tokens: &[u32], expected: usize, classes: usize) -> Result<()> {
+    if tokens.len() != expected || tokens.iter().any(|&t| t as usize >= classes) {
+        return Err(CoreError::invalid(format!(
+            "expected {expected} intention tokens in 0..{classes}, got {tokens:?}"
+        )));
+    }
+    Ok(())
+}
+
+/// Next-token cross-entropy averaged over tokens, then over the samples whose
+/// `gaze_mask` is 1. Masked samples are multiplied by exactly 0, so they contribute
+/// neither value nor gradient.
+///
+/// # Shapes
+/// - logits: `[batch, tokens, classes]`; targets: `[batch, tokens]`; gaze_mask: `[batch]`
+/// - output: `[1]`
+pub fn masked_cross_entropy(
+    logits: Tensor<3>,
+    targets: Tensor<2, Int>,
+    gaze_mask: Tensor<1>,
+) -> Tensor<1> {
+    let [b, t, _] = logits.dims();
+    let log_probs = log_softmax(logits, 2);
+    let picked = log_probs
+        .gather(2, targets.reshape([b, t, 1]))
+        .reshape([b, t]);
+    let per_sample = picked.mean_dim(1).reshape([b]).neg();
+    let weight = gaze_mask.clone().sum().clamp_min(1.0);
+    (per_sample * gaze_mask).sum().div(weight)
+}
+
+/// Shared by the heads: the loss of a head with `tokens` tokens, or exactly zero (with the
+/// logits still in the graph) for a head without tokens.
+pub(crate) fn head_loss(
+    tokens: usize,
+    logits: Tensor<3>,
+    targets: Tensor<2, Int>,
+    gaze_mask: Tensor<1>,
+) -> Tensor<1> {
+    if tokens == 0 {
+        return logits.sum().mul_scalar(0.0).reshape([1]);
+    }
+    masked_cross_entropy(logits, targets, gaze_mask)
+}
+
+/// Image size check shared by the heads.
+pub(crate) fn size_ok(image: ImageSize) -> Result<ImageSize> {
+    ImageSize::new(image.width, image.height)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vlia_core::config::IntentionHeadConfig;
+
+    fn heads() -> Vec<Arc<dyn IntentionHead>> {
+        [
+            IntentionHeadConfig::AxisBins { bins: 32 },
+            IntentionHeadConfig::GridBins { bins: 16 },
+            IntentionHeadConfig::LocTokens,
+        ]
+        .iter()
+        .map(intention_head)
+        .collect()
+    }
+
+    #[test]
+    fn tokens_round_trip_to_within_half_a_bin() {
+        let size = ImageSize::new(64, 48).unwrap();
+        for head in heads() {
+            let bins_x = match head.tokens_per_intention() {
+                1 => (head.num_classes() as f32).sqrt(),
+                _ => head.num_classes() as f32,
+            };
+            let half_x = size.width as f32 / bins_x / 2.0 + 1e-4;
+            let half_y = size.height as f32 / bins_x / 2.0 + 1e-4;
+            for i in 0..500 {
+                let p = GazePoint::new((i as f32 * 7.31) % 64.0, (i as f32 * 3.17) % 48.0);
+                let tokens = head.encode(p, size).unwrap();
+                assert_eq!(tokens.len(), head.tokens_per_intention());
+                let back = head.decode(&tokens, size).unwrap();
+                assert!(
+                    (back.x - p.x).abs() <= half_x && (back.y - p.y).abs() <= half_y,
+                    "{head:?}: {p:?} -> {tokens:?} -> {back:?}"
+                );
+            }
+            // Off-image points clamp to the border bins; bad tokens are errors.
+            let t = head.encode(GazePoint::new(-5.0, 1e6), size).unwrap();
+            assert!(head.decode(&t, size).is_ok());
+            assert!(
+                head.decode(&[u32::MAX; 2][..head.tokens_per_intention()], size)
+                    .is_err()
+            );
+            assert!(head.encode(GazePoint::new(f32::NAN, 0.0), size).is_err());
+        }
+        let none = intention_head(&IntentionHeadConfig::None);
+        assert_eq!(none.tokens_per_intention(), 0);
+        assert!(
+            none.encode(GazePoint::new(1.0, 1.0), size)
+                .unwrap()
+                .is_empty()
+        );
+    }
+
+    #[test]
+    fn masked_samples_get_no_gradient() {
+        let device = Device::flex().autodiff();
+        let logits = Tensor::<3>::random(
+            [3, 2, 5],
+            burn::tensor::Distribution::Normal(0.0, 1.0),
+            &device,
+        )
+        .require_grad();
+        let targets = Tensor::<2, Int>::from_ints([[1, 2], [3, 4], [0, 0]], &device);
+        let mask = Tensor::<1>::from_floats([1.0, 0.0, 1.0], &device);
+        let loss = masked_cross_entropy(logits.clone(), targets, mask);
+        let grads = loss.backward();
+        let g = logits.grad(&grads).unwrap();
+        let per_sample: Vec<f32> = g
+            .abs()
+            .sum_dim(2)
+            .sum_dim(1)
+            .reshape([3])
+            .into_data()
+            .to_vec()
+            .unwrap();
+        assert_eq!(per_sample[1], 0.0, "{per_sample:?}");
+        assert!(per_sample[0] > 0.0 && per_sample[2] > 0.0);
+        assert!(loss.into_scalar::<f32>() > 0.0);
+    }
+}

@@ -1,0 +1,511 @@
+//! The composed VLIA model: PaliGemma predicts intention tokens after the image and
+//! instruction prefix, then the flow-matching expert generates an action chunk attending
+//! to the VLM's cached keys and values.
+//!
+//! Sequence layout and attention blocks (a query sees keys of its own or earlier blocks):
+//!
+//! ```text
+//! [image N][text T] | [start] [tok 1] .. [tok K] | [state] | [action 1 .. action H]
+//!      block 0        block 1  block 2 .. K+1      K+2        K+3
+//! ```
+//!
+//! Padded text positions are never attended to. Positions (RoPE) are the same whether or
+//! not the intention tokens are present, so CoT off at inference matches intention
+//! dropout in training exactly: the expert's keys simply lack the intention slots.
+
+use std::time::{Duration, Instant};
+
+use burn::module::Param;
+use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
+use burn::prelude::*;
+use rand::rngs::StdRng;
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+
+use vlia_backbones::mask::positions;
+use vlia_backbones::{KvCache, PaliGemma, PaliGemmaConfig};
+
+use crate::action_expert::{ActionExpert, ActionExpertConfig};
+
+/// Sizes of a VLIA model.
+#[derive(Config, Debug, PartialEq)]
+pub struct VliaConfig {
+    pub vlm: PaliGemmaConfig,
+    pub expert: ActionExpertConfig,
+    /// Intention tokens per sample K (0 = no intention).
+    pub intention_tokens: usize,
+    /// Classes per intention token.
+    pub intention_classes: usize,
+    /// Text positions T (instructions are padded to this length).
+    pub text_len: usize,
+}
+
+impl VliaConfig {
+    pub fn init(&self, device: &Device) -> Result<Vlia, String> {
+        self.expert.check_compatible(&self.vlm.decoder)?;
+        let width = self.vlm.decoder.width;
+        Ok(Vlia {
+            vlm: self.vlm.init(device),
+            intention_start: Param::from_tensor(Tensor::random(
+                [width],
+                burn::tensor::Distribution::Normal(0.0, 0.02),
+                device,
+            )),
+            intention_embed: EmbeddingConfig::new(self.intention_classes.max(1), width)
+                .init(device),
+            intention_classifier: LinearConfig::new(width, self.intention_classes.max(1))
+                .init(device),
+            expert: self.expert.init(device),
+            intention_tokens: self.intention_tokens,
+        })
+    }
+}
+
+/// Run-time choices that are not weights.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VliaSettings {
+    pub lambda_action: f64,
+    pub lambda_intent: f64,
+    /// Probability that a training sample's expert sees no intention tokens.
+    pub intention_dropout: f64,
+    /// Condition the expert of gaze-less (robot) samples on the model's own intention
+    /// tokens; `false` = on none.
+    pub robot_intention_predicted: bool,
+    pub euler_steps: usize,
+}
+
+/// Model inputs of a batch (states normalised, text padded).
+#[derive(Clone, Debug)]
+pub struct VliaInputs {
+    /// `[B, 3, H, W]` in [-1, 1].
+    pub images: Tensor<4>,
+    /// `[B, T]`.
+    pub text: Tensor<2, Int>,
+    /// `B` rows of `T`: `true` for real (not padding) text tokens.
+    pub text_valid: Vec<Vec<bool>>,
+    /// `[B, 48]`.
+    pub states: Tensor<2>,
+    /// `[B]` embodiment indices.
+    pub embodiments: Tensor<1, Int>,
+    /// `[B, 48]`: 1 on the dimensions the embodiment has. Padded dimensions stay exactly
+    /// zero in the noisy actions the expert sees, in training and sampling alike.
+    pub action_dims: Tensor<2>,
+}
+
+/// Training targets of a batch.
+#[derive(Clone, Debug)]
+pub struct VliaTargets {
+    /// `[B, H, 48]` normalised.
+    pub actions: Tensor<3>,
+    /// `[B, H, 48]`, 1 where the loss counts.
+    pub action_mask: Tensor<3>,
+    /// `B` rows of K intention tokens (anything where the gaze is invalid).
+    pub intention: Vec<Vec<u32>>,
+    /// `B` flags: whether the gaze label is valid.
+    pub gaze_valid: Vec<bool>,
+}
+
+/// The losses of a batch.
+#[derive(Clone, Debug)]
+pub struct VliaLoss {
+    pub action: Tensor<1>,
+    pub intent: Tensor<1>,
+    pub total: Tensor<1>,
+}
+
+/// What inference returns, with the time of each stage.
+#[derive(Clone, Debug)]
+pub struct VliaOutput {
+    /// Decoded intention tokens per sample (empty when CoT is off or K = 0).
+    pub intention: Vec<Vec<u32>>,
+    /// `[B, H, 48]` normalised actions.
+    pub actions: Tensor<3>,
+    pub prefix_time: Duration,
+    pub intention_time: Duration,
+    pub expert_time: Duration,
+}
+
+/// The model.
+#[derive(Module, Debug)]
+pub struct Vlia {
+    pub vlm: PaliGemma,
+    /// Learned embedding of the "intention starts here" position.
+    pub intention_start: Param<Tensor<1>>,
+    pub intention_embed: Embedding,
+    /// Separate classifier over intention classes (not the tied lm_head).
+    pub intention_classifier: Linear,
+    pub expert: ActionExpert,
+    pub intention_tokens: usize,
+}
+
+/// Builds `[batch, 1, queries, keys]` from a predicate `masked(b, q, k)`.
+fn mask_from(
+    batch: usize,
+    queries: usize,
+    keys: usize,
+    device: &Device,
+    masked: impl Fn(usize, usize, usize) -> bool,
+) -> Option<Tensor<4, Bool>> {
+    let mut values = Vec::with_capacity(batch * queries * keys);
+    for b in 0..batch {
+        for q in 0..queries {
+            for k in 0..keys {
+                values.push(masked(b, q, k));
+            }
+        }
+    }
+    if !values.iter().any(|&m| m) {
+        return None;
+    }
+    Some(
+        Tensor::<1, Bool>::from_bool(TensorData::new(values, [batch * queries * keys]), device)
+            .reshape([batch, 1, queries, keys]),
+    )
+}
+
+/// Draws a `shape` tensor of standard normal values from `rng`.
+pub fn normal_tensor<const D: usize>(
+    rng: &mut StdRng,
+    shape: [usize; D],
+    device: &Device,
+) -> Tensor<D> {
+    let n: usize = shape.iter().product();
+    let values: Vec<f32> = (0..n).map(|_| StandardNormal.sample(rng)).collect();
+    Tensor::<1>::from_floats(values.as_slice(), device).reshape(shape)
+}
+
+impl Vlia {
+    fn width(&self) -> usize {
+        self.vlm.decoder.width
+    }
+
+    /// Intention slots in the sequence: the start token plus K tokens, or none.
+    fn slots(&self) -> usize {
+        if self.intention_tokens == 0 {
+            0
+        } else {
+            self.intention_tokens + 1
+        }
+    }
+
+    /// Runs the prefix once; returns its cache and, per sample, which keys are real.
+    fn prefix(&self, inputs: &VliaInputs) -> (KvCache, Vec<Vec<bool>>) {
+        let embeds = self
+            .vlm
+            .prefix_embeddings(inputs.images.clone(), inputs.text.clone());
+        let [b, p, _] = embeds.dims();
+        let n_image = p - inputs.text_valid[0].len();
+        let valid: Vec<Vec<bool>> = inputs
+            .text_valid
+            .iter()
+            .map(|t| {
+                std::iter::repeat_n(true, n_image)
+                    .chain(t.iter().copied())
+                    .collect()
+            })
+            .collect();
+        let device = embeds.device();
+        let mask = mask_from(b, p, p, &device, |b, _, k| !valid[b][k]);
+        let (_, cache) = self
+            .vlm
+            .decode(embeds, positions(b, 0, p, &device), mask, None);
+        (cache, valid)
+    }
+
+    /// Feeds one token per sample at `position`; returns its hidden state.
+    fn step(
+        &self,
+        embed: Tensor<3>,
+        position: usize,
+        cache: KvCache,
+        valid: &[Vec<bool>],
+    ) -> (Tensor<3>, KvCache) {
+        let b = embed.dims()[0];
+        let device = embed.device();
+        let keys = cache.len() + 1;
+        // Only prefix keys can be padding; intention tokens and the new token are real.
+        let mask = mask_from(b, 1, keys, &device, |b, _, k| {
+            k < valid[b].len() && !valid[b][k]
+        });
+        self.vlm
+            .decode(embed, positions(b, position, 1, &device), mask, Some(cache))
+    }
+
+    /// Decodes the intention tokens after the prefix. `choose(step, logits)` picks each
+    /// step's tokens from its logits `[B, classes]`. Returns the logits `[B, K, classes]`,
+    /// the chosen tokens and the cache over prefix + intention.
+    fn intention(
+        &self,
+        mut cache: KvCache,
+        valid: &[Vec<bool>],
+        mut choose: impl FnMut(usize, Tensor<2>) -> Vec<u32>,
+    ) -> (Option<Tensor<3>>, Vec<Vec<u32>>, KvCache) {
+        let b = valid.len();
+        let k = self.intention_tokens;
+        if k == 0 {
+            return (None, vec![Vec::new(); b], cache);
+        }
+        let p = cache.len();
+        let w = self.width();
+        let device = self.intention_start.val().device();
+        let mut input = self
+            .intention_start
+            .val()
+            .reshape([1, 1, w])
+            .repeat_dim(0, b);
+        let mut logits = Vec::with_capacity(k);
+        let mut tokens = vec![Vec::with_capacity(k); b];
+        for step in 0..=k {
+            let (hidden, next) = self.step(input, p + step, cache, valid);
+            cache = next;
+            if step == k {
+                break; // the last token is fed only for its keys and values
+            }
+            let step_logits = self.intention_classifier.forward(hidden.reshape([b, w]));
+            let chosen = choose(step, step_logits.clone());
+            for (row, t) in tokens.iter_mut().zip(&chosen) {
+                row.push(*t);
+            }
+            logits.push(step_logits.reshape([
+                b,
+                1,
+                self.intention_classifier.weight.val().dims()[1],
+            ]));
+            let ids = Tensor::<1, Int>::from_ints(
+                chosen
+                    .iter()
+                    .map(|&t| t as i64)
+                    .collect::<Vec<_>>()
+                    .as_slice(),
+                &device,
+            );
+            input = self.intention_embed.forward(ids.reshape([b, 1]));
+        }
+        (Some(Tensor::cat(logits, 1)), tokens, cache)
+    }
+
+    /// The expert's mask over `context` keys (per sample validity) plus its own tokens:
+    /// the state token sees the context and itself, action tokens see everything.
+    fn expert_mask(&self, context_valid: &[Vec<bool>], device: &Device) -> Option<Tensor<4, Bool>> {
+        let b = context_valid.len();
+        let c = context_valid[0].len();
+        let h = self.expert.horizon;
+        mask_from(b, 1 + h, c + 1 + h, device, |b, q, k| {
+            if k < c {
+                !context_valid[b][k]
+            } else {
+                q == 0 && k > c
+            }
+        })
+    }
+
+    fn expert_positions(&self, prefix_len: usize, batch: usize, device: &Device) -> Tensor<2, Int> {
+        positions(
+            batch,
+            prefix_len + self.slots(),
+            1 + self.expert.horizon,
+            device,
+        )
+    }
+
+    /// The training losses. Noise, flow times and intention dropout are drawn from `rng`.
+    pub fn loss(
+        &self,
+        inputs: &VliaInputs,
+        targets: &VliaTargets,
+        settings: &VliaSettings,
+        rng: &mut StdRng,
+    ) -> VliaLoss {
+        let device = inputs.states.device();
+        let b = inputs.text_valid.len();
+        let (cache, valid) = self.prefix(inputs);
+        let p = cache.len();
+        let (logits, _, cache) = self.intention(cache, &valid, |step, logits| {
+            let predicted: Vec<u32> = argmax_rows(logits);
+            (0..b)
+                .map(|i| {
+                    if targets.gaze_valid[i] {
+                        targets.intention[i][step]
+                    } else {
+                        predicted[i]
+                    }
+                })
+                .collect()
+        });
+        let intent = match logits {
+            Some(logits) => {
+                let k = self.intention_tokens;
+                let flat: Vec<i64> = targets
+                    .intention
+                    .iter()
+                    .flat_map(|row| row.iter().map(|&t| t as i64))
+                    .collect();
+                let tgt = Tensor::<1, Int>::from_ints(flat.as_slice(), &device).reshape([b, k]);
+                let mask = Tensor::<1>::from_floats(
+                    targets
+                        .gaze_valid
+                        .iter()
+                        .map(|&v| if v { 1.0 } else { 0.0 })
+                        .collect::<Vec<f32>>()
+                        .as_slice(),
+                    &device,
+                );
+                crate::intention::masked_cross_entropy(logits, tgt, mask)
+            }
+            None => Tensor::<1>::zeros([1], &device),
+        };
+        // Which samples' experts see the intention tokens.
+        let use_intention: Vec<bool> = (0..b)
+            .map(|i| {
+                let allowed = targets.gaze_valid[i] || settings.robot_intention_predicted;
+                let dropped = settings.intention_dropout > 0.0
+                    && rng.random_bool(settings.intention_dropout.min(1.0));
+                allowed && !dropped
+            })
+            .collect();
+        let context_valid: Vec<Vec<bool>> = (0..b)
+            .map(|i| {
+                valid[i]
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat_n(use_intention[i], self.slots()))
+                    .collect()
+            })
+            .collect();
+        let [_, h, d] = targets.actions.dims();
+        let noise = normal_tensor(rng, [b, h, d], &device);
+        let times: Vec<f32> = (0..b).map(|_| rng.random::<f32>()).collect();
+        let time = Tensor::<1>::from_floats(times.as_slice(), &device);
+        let t3 = time.clone().reshape([b, 1, 1]);
+        // Paper convention: a_tau = tau * a + (1 - tau) * eps, target velocity a - eps.
+        let dims = inputs.action_dims.clone().reshape([b, 1, d]);
+        let noisy =
+            (targets.actions.clone() * t3.clone() + noise.clone() * (t3.neg() + 1.0)) * dims;
+        let target = targets.actions.clone() - noise;
+        let velocity = self.expert.velocity(
+            &cache,
+            self.expert_mask(&context_valid, &device),
+            self.expert_positions(p, b, &device),
+            inputs.states.clone(),
+            noisy,
+            time,
+            inputs.embodiments.clone(),
+        );
+        let weight = targets.action_mask.clone().sum().clamp_min(1.0);
+        let action = ((velocity - target).powf_scalar(2.0) * targets.action_mask.clone())
+            .sum()
+            .div(weight);
+        let total =
+            action.clone() * settings.lambda_action + intent.clone() * settings.lambda_intent;
+        VliaLoss {
+            action,
+            intent,
+            total,
+        }
+    }
+
+    /// Inference: the prefix once into the cache, then (with `cot`) the intention tokens
+    /// greedily (or sampled at `temperature`), then `settings.euler_steps` Euler steps of
+    /// the flow from `noise` `[B, H, 48]`, all against the same cache.
+    pub fn infer(
+        &self,
+        inputs: &VliaInputs,
+        settings: &VliaSettings,
+        cot: bool,
+        noise: Tensor<3>,
+        temperature: Option<f32>,
+        rng: &mut impl Rng,
+    ) -> VliaOutput {
+        let device = inputs.states.device();
+        let b = inputs.text_valid.len();
+        let started = Instant::now();
+        let (cache, valid) = self.prefix(inputs);
+        let _ = device.sync();
+        let prefix_time = started.elapsed();
+        let p = cache.len();
+
+        let started = Instant::now();
+        let (cache, intention, context_valid) = if cot && self.intention_tokens > 0 {
+            let (_, tokens, cache) = self.intention(cache, &valid, |_, logits| match temperature {
+                Some(t) if t > 0.0 => sample_rows(logits, t, rng),
+                _ => argmax_rows(logits),
+            });
+            let context: Vec<Vec<bool>> = valid
+                .iter()
+                .map(|v| {
+                    v.iter()
+                        .copied()
+                        .chain(std::iter::repeat_n(true, self.slots()))
+                        .collect()
+                })
+                .collect();
+            (cache, tokens, context)
+        } else {
+            (cache, vec![Vec::new(); b], valid)
+        };
+        let _ = device.sync();
+        let intention_time = started.elapsed();
+
+        let started = Instant::now();
+        let mask = self.expert_mask(&context_valid, &device);
+        let pos = self.expert_positions(p, b, &device);
+        let steps = settings.euler_steps.max(1);
+        let dt = 1.0 / steps as f64;
+        let [_, _, d] = noise.dims();
+        let dims = inputs.action_dims.clone().reshape([b, 1, d]);
+        let mut x = noise * dims.clone();
+        for i in 0..steps {
+            let time = Tensor::<1>::full([b], i as f64 * dt, &device);
+            let v = self.expert.velocity(
+                &cache,
+                mask.clone(),
+                pos.clone(),
+                inputs.states.clone(),
+                x.clone(),
+                time,
+                inputs.embodiments.clone(),
+            );
+            x = (x + v * dt) * dims.clone();
+        }
+        let _ = device.sync();
+        VliaOutput {
+            intention,
+            actions: x,
+            prefix_time,
+            intention_time,
+            expert_time: started.elapsed(),
+        }
+    }
+}
+
+/// Row-wise argmax of `[B, C]` logits, as host ids (no gradient flows through a choice).
+fn argmax_rows(logits: Tensor<2>) -> Vec<u32> {
+    let ids: Vec<i64> = logits
+        .argmax(1)
+        .into_data()
+        .convert::<i64>()
+        .try_to_vec()
+        .unwrap_or_default();
+    ids.into_iter().map(|i| i as u32).collect()
+}
+
+/// Row-wise samples from softmax(logits / temperature).
+fn sample_rows(logits: Tensor<2>, temperature: f32, rng: &mut impl Rng) -> Vec<u32> {
+    let [b, c] = logits.dims();
+    let probs: Vec<f32> = burn::tensor::activation::softmax(logits / temperature as f64, 1)
+        .into_data()
+        .try_to_vec()
+        .unwrap_or_default();
+    (0..b)
+        .map(|row| {
+            let mut u: f32 = rng.random();
+            for (k, p) in probs[row * c..(row + 1) * c].iter().enumerate() {
+                u -= p;
+                if u <= 0.0 {
+                    return k as u32;
+                }
+            }
+            (c - 1) as u32
+        })
+        .collect()
+}

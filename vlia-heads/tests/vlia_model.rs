@@ -1,0 +1,282 @@
+//! The composed model on the `tiny` preset: the cached CoT inference path equals one
+//! uncached forward pass, masks cut gradients exactly where they should, and the model
+//! overfits a batch.
+
+use burn::optim::{AdamWConfig, GradientsParams, Optimizer};
+use burn::prelude::*;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use vlia_backbones::PaliGemmaConfig;
+use vlia_backbones::mask::{block_causal_mask, positions};
+use vlia_heads::action_expert::ActionExpertConfig;
+use vlia_heads::vlia::{Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets, normal_tensor};
+
+const H: usize = 4;
+const K: usize = 2;
+const T: usize = 5;
+
+fn config() -> VliaConfig {
+    VliaConfig::new(
+        PaliGemmaConfig::tiny(30),
+        ActionExpertConfig::tiny(H, 2),
+        K,
+        16,
+        T,
+    )
+}
+
+fn settings() -> VliaSettings {
+    VliaSettings {
+        lambda_action: 1.0,
+        lambda_intent: 0.1,
+        intention_dropout: 0.0,
+        robot_intention_predicted: true,
+        euler_steps: 5,
+    }
+}
+
+fn batch(device: &Device, seed: u64) -> (VliaInputs, VliaTargets) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let b = 3;
+    let images = normal_tensor(&mut rng, [b, 3, 32, 32], device).clamp(-1.0, 1.0);
+    let text = Tensor::<2, Int>::from_ints(
+        [[3, 4, 5, 0, 0], [6, 7, 8, 9, 10], [11, 12, 0, 0, 0]],
+        device,
+    );
+    let text_valid = vec![
+        vec![true, true, true, false, false],
+        vec![true; 5],
+        vec![true, true, false, false, false],
+    ];
+    let states = normal_tensor(&mut rng, [b, 48], device);
+    let embodiments = Tensor::<1, Int>::from_ints([0, 1, 0], device);
+    let actions = normal_tensor(&mut rng, [b, H, 48], device);
+    // Sample 1 is a 14-D robot: only its first 14 dims count.
+    let mut mask = vec![1.0f32; b * H * 48];
+    for step in 0..H {
+        for d in 14..48 {
+            mask[(H + step) * 48 + d] = 0.0;
+        }
+    }
+    let action_mask = Tensor::<1>::from_floats(mask.as_slice(), device).reshape([b, H, 48]);
+    let dims: Vec<f32> = (0..b)
+        .flat_map(|i| (0..48).map(move |d| if i == 1 && d >= 14 { 0.0 } else { 1.0 }))
+        .collect();
+    let action_dims = Tensor::<1>::from_floats(dims.as_slice(), device).reshape([b, 48]);
+    let targets = VliaTargets {
+        actions,
+        action_mask,
+        intention: vec![vec![3, 9], vec![0, 0], vec![15, 1]],
+        gaze_valid: vec![true, false, true],
+    };
+    (
+        VliaInputs {
+            images,
+            text,
+            text_valid,
+            states,
+            embodiments,
+            action_dims,
+        },
+        targets,
+    )
+}
+
+#[test]
+fn cached_inference_equals_an_uncached_full_forward() {
+    let device = Device::flex();
+    let model: Vlia = config().init(&device).unwrap();
+    let (inputs, _) = batch(&device, 1);
+    let mut rng = StdRng::seed_from_u64(5);
+    let noise = normal_tensor(&mut rng, [3, H, 48], &device);
+    let out = model.infer(&inputs, &settings(), true, noise.clone(), None, &mut rng);
+    assert!(out.intention.iter().all(|t| t.len() == K));
+
+    // Uncached: one pass over [prefix][start][tok1][tok2] with the block-causal mask.
+    let prefix = model
+        .vlm
+        .prefix_embeddings(inputs.images.clone(), inputs.text.clone());
+    let [b, p, w] = prefix.dims();
+    let ids: Vec<i64> = out
+        .intention
+        .iter()
+        .flat_map(|r| r.iter().map(|&t| t as i64))
+        .collect();
+    let tokens = model
+        .intention_embed
+        .forward(Tensor::<1, Int>::from_ints(ids.as_slice(), &device).reshape([b, K]));
+    let start = model
+        .intention_start
+        .val()
+        .reshape([1, 1, w])
+        .repeat_dim(0, b);
+    let all = Tensor::cat(vec![prefix, start, tokens], 1);
+    let total = p + K + 1;
+    let blocks: Vec<u32> = (0..p)
+        .map(|_| 0)
+        .chain((1..=K + 1).map(|i| i as u32))
+        .collect();
+    let causal = block_causal_mask(&blocks, 0, total, b, &device).unwrap();
+    let pad: Vec<bool> = (0..b)
+        .flat_map(|i| {
+            (0..total).map(move |k| k >= p - T && k < p && !inputs_text_valid(i, k - (p - T)))
+        })
+        .collect();
+    let pad = Tensor::<1, Bool>::from_bool(TensorData::new(pad, [b * total]), &device)
+        .reshape([b, 1, 1, total])
+        .repeat_dim(2, total);
+    let (hidden, cache) = model.vlm.decode(
+        all,
+        positions(b, 0, total, &device),
+        Some(causal.bool_or(pad)),
+        None,
+    );
+    // Its intention logits pick the same tokens the cached decoding chose.
+    let logits = model.intention_classifier.forward(hidden.narrow(1, p, K));
+    let picked: Vec<i64> = logits
+        .argmax(2)
+        .into_data()
+        .convert::<i64>()
+        .try_to_vec()
+        .unwrap();
+    assert_eq!(picked, ids);
+    // And the flow, against this cache, gives the same actions.
+    let dims = inputs.action_dims.clone().reshape([3, 1, 48]);
+    let mut x = noise * dims.clone();
+    let context: Vec<bool> = (0..b)
+        .flat_map(|i| {
+            (0..total).map(move |k| k >= p - T && k < p && !inputs_text_valid(i, k - (p - T)))
+        })
+        .collect();
+    let keys = total + 1 + H;
+    let mut m = Vec::new();
+    for i in 0..b {
+        for q in 0..1 + H {
+            for k in 0..keys {
+                m.push(if k < total {
+                    context[i * total + k]
+                } else {
+                    q == 0 && k > total
+                });
+            }
+        }
+    }
+    let mask = Tensor::<1, Bool>::from_bool(TensorData::new(m, [b * (1 + H) * keys]), &device)
+        .reshape([b, 1, 1 + H, keys]);
+    for s in 0..5 {
+        let time = Tensor::<1>::full([b], s as f64 / 5.0, &device);
+        let v = model.expert.velocity(
+            &cache,
+            Some(mask.clone()),
+            positions(b, total, 1 + H, &device),
+            inputs.states.clone(),
+            x.clone(),
+            time,
+            inputs.embodiments.clone(),
+        );
+        x = (x + v * 0.2) * dims.clone();
+    }
+    let diff = (x - out.actions).abs().max().into_scalar::<f32>();
+    assert!(diff < 1e-4, "cached vs uncached actions differ by {diff}");
+}
+
+fn inputs_text_valid(row: usize, k: usize) -> bool {
+    [
+        [true, true, true, false, false],
+        [true; 5],
+        [true, true, false, false, false],
+    ][row][k]
+}
+
+#[test]
+fn masks_cut_gradients_and_values_exactly() {
+    let device = Device::flex().autodiff();
+    let model: Vlia = config().init(&device).unwrap();
+    let (inputs, targets) = batch(&device, 2);
+    let actions = targets.actions.clone().require_grad();
+    let targets = VliaTargets {
+        actions: actions.clone(),
+        ..targets
+    };
+    let loss = model.loss(
+        &inputs,
+        &targets,
+        &settings(),
+        &mut StdRng::seed_from_u64(9),
+    );
+    let grads = loss.total.backward();
+    let g = actions.grad(&grads).unwrap();
+    let padded = g
+        .clone()
+        .narrow(0, 1, 1)
+        .narrow(2, 14, 34)
+        .abs()
+        .max()
+        .into_scalar::<f32>();
+    let real = g
+        .narrow(0, 1, 1)
+        .narrow(2, 0, 14)
+        .abs()
+        .max()
+        .into_scalar::<f32>();
+    assert_eq!(padded, 0.0);
+    assert!(real > 0.0);
+    // The intention loss ignores the gaze-less sample's tokens entirely.
+    let device = Device::flex();
+    let model: Vlia = config().init(&device).unwrap();
+    let (inputs, targets) = batch(&device, 2);
+    let a = model
+        .loss(
+            &inputs,
+            &targets,
+            &settings(),
+            &mut StdRng::seed_from_u64(9),
+        )
+        .intent
+        .into_scalar::<f32>();
+    let mut other = targets.clone();
+    other.intention[1] = vec![7, 7];
+    let b = model
+        .loss(&inputs, &other, &settings(), &mut StdRng::seed_from_u64(9))
+        .intent
+        .into_scalar::<f32>();
+    assert_eq!(a, b);
+    other.intention[0] = vec![7, 7];
+    let c = model
+        .loss(&inputs, &other, &settings(), &mut StdRng::seed_from_u64(9))
+        .intent
+        .into_scalar::<f32>();
+    assert_ne!(a, c);
+}
+
+#[test]
+fn tiny_overfits_one_batch() {
+    let device = Device::flex().autodiff();
+    let mut model: Vlia = config().init(&device).unwrap();
+    let (inputs, targets) = batch(&device, 3);
+    let mut optim = AdamWConfig::new().with_weight_decay(0.0).init();
+    let mut first = None;
+    let mut last = f32::INFINITY;
+    for step in 0..300 {
+        // The same noise and flow times every step: one fixed batch to memorise.
+        let loss = model.loss(
+            &inputs,
+            &targets,
+            &settings(),
+            &mut StdRng::seed_from_u64(11),
+        );
+        let value = loss.total.clone().into_scalar::<f32>();
+        first.get_or_insert(value);
+        // Average the last 20 steps: single flow-matching losses are noisy.
+        if step >= 280 {
+            last = if step == 280 { value } else { last + value };
+        }
+        let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+        model = optim.step(1e-3, model, grads);
+    }
+    let last = last / 20.0;
+    let first = first.unwrap();
+    println!("tiny overfit: loss {first} -> {last} (mean of the last 20 of 300 steps)");
+    assert!(last * 10.0 < first, "loss fell from {first} to {last} only");
+    let _ = model.valid();
+}

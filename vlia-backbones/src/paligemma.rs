@@ -105,3 +105,51 @@ impl PaliGemma {
         self.decoder.forward(embeds, positions, mask, cache)
     }
 }
+
+/// The prefix of a batch in the VLM: its KV cache and which keys are real.
+#[derive(Clone, Debug)]
+pub struct PrefixCache {
+    pub kv: KvCache,
+    /// Per sample, per prefix position (image tokens, then text tokens).
+    pub valid: Vec<Vec<bool>>,
+}
+
+impl vlia_core::Backbone for PaliGemma {
+    type Cache = PrefixCache;
+
+    /// `[image tokens][text tokens]` in one bidirectional block; padded text positions
+    /// are masked out as keys.
+    fn encode_prefix(
+        &self,
+        images: Tensor<4>,
+        tokens: Tensor<2, Int>,
+        token_valid: &[Vec<bool>],
+    ) -> PrefixCache {
+        let embeds = self.prefix_embeddings(images, tokens);
+        let [b, p, _] = embeds.dims();
+        let device = embeds.device();
+        let n_image = p - token_valid.first().map_or(0, Vec::len);
+        let valid: Vec<Vec<bool>> = token_valid
+            .iter()
+            .map(|t| {
+                std::iter::repeat_n(true, n_image)
+                    .chain(t.iter().copied())
+                    .collect()
+            })
+            .collect();
+        let masked: Vec<bool> = valid
+            .iter()
+            .flat_map(|v| (0..p).flat_map(move |_| v.iter().map(|&ok| !ok)))
+            .collect();
+        let mask = masked.iter().any(|&m| m).then(|| {
+            Tensor::<1, Bool>::from_bool(TensorData::new(masked, [b * p * p]), &device)
+                .reshape([b, 1, p, p])
+        });
+        let (_, kv) = self.decode(embeds, crate::mask::positions(b, 0, p, &device), mask, None);
+        PrefixCache { kv, valid }
+    }
+
+    fn width(&self) -> usize {
+        self.decoder.width
+    }
+}

@@ -32,12 +32,18 @@ pub trait IntentionHead: Send + Sync + std::fmt::Debug {
 /// The VLM side: encodes the prefix (image + text) once into a cache that later stages
 /// attend to.
 pub trait Backbone {
-    /// Whatever the action expert and the intention decoder need from the prefix
-    /// (a per-layer KV cache for transformer backbones).
+    /// Whatever the intention decoder and the action expert need from the prefix (a
+    /// per-layer KV cache for transformer backbones).
     type Cache;
 
-    /// Runs the prefix: `images` `[B, 3, H, W]` in [-1, 1] and `tokens` `[B, T]`.
-    fn encode_prefix(&self, images: Tensor<4>, tokens: Tensor<2, Int>) -> Self::Cache;
+    /// Runs the prefix: `images` `[B, 3, H, W]` in [-1, 1], `tokens` `[B, T]`, and per
+    /// sample which of the T tokens are real (padding is never attended to).
+    fn encode_prefix(
+        &self,
+        images: Tensor<4>,
+        tokens: Tensor<2, Int>,
+        token_valid: &[Vec<bool>],
+    ) -> Self::Cache;
 
     /// Width of the backbone's hidden states.
     fn width(&self) -> usize;
@@ -45,7 +51,8 @@ pub trait Backbone {
 
 /// Generates an action chunk conditioned on a backbone's cache.
 pub trait ActionExpert {
-    /// What the expert attends to (the backbone's cache plus intention tokens).
+    /// What the expert attends to and is conditioned on besides the state (the backbone's
+    /// cache with the intention tokens, masks, positions, the embodiment).
     type Context;
 
     /// Action horizon H.

@@ -25,13 +25,15 @@ use rand_distr::{Distribution, StandardNormal};
 use vlia_backbones::mask::positions;
 use vlia_backbones::{KvCache, PaliGemma, PaliGemmaConfig};
 
-use crate::action_expert::{ActionExpert, ActionExpertConfig};
+use crate::flow_expert::{FlowExpert, FlowExpertConfig};
+use crate::flow_matching::ExpertContext;
+use vlia_core::{ActionExpert, Backbone};
 
 /// Sizes of a VLIA model.
 #[derive(Config, Debug, PartialEq)]
 pub struct VliaConfig {
     pub vlm: PaliGemmaConfig,
-    pub expert: ActionExpertConfig,
+    pub expert: FlowExpertConfig,
     /// Intention tokens per sample K (0 = no intention).
     pub intention_tokens: usize,
     /// Classes per intention token.
@@ -134,7 +136,7 @@ pub struct Vlia {
     pub intention_embed: Embedding,
     /// Separate classifier over intention classes (not the tied lm_head).
     pub intention_classifier: Linear,
-    pub expert: ActionExpert,
+    pub expert: FlowExpert,
     pub intention_tokens: usize,
 }
 
@@ -190,26 +192,12 @@ impl Vlia {
 
     /// Runs the prefix once; returns its cache and, per sample, which keys are real.
     fn prefix(&self, inputs: &VliaInputs) -> (KvCache, Vec<Vec<bool>>) {
-        let embeds = self
-            .vlm
-            .prefix_embeddings(inputs.images.clone(), inputs.text.clone());
-        let [b, p, _] = embeds.dims();
-        let n_image = p - inputs.text_valid[0].len();
-        let valid: Vec<Vec<bool>> = inputs
-            .text_valid
-            .iter()
-            .map(|t| {
-                std::iter::repeat_n(true, n_image)
-                    .chain(t.iter().copied())
-                    .collect()
-            })
-            .collect();
-        let device = embeds.device();
-        let mask = mask_from(b, p, p, &device, |b, _, k| !valid[b][k]);
-        let (_, cache) = self
-            .vlm
-            .decode(embeds, positions(b, 0, p, &device), mask, None);
-        (cache, valid)
+        let prefix = self.vlm.encode_prefix(
+            inputs.images.clone(),
+            inputs.text.clone(),
+            &inputs.text_valid,
+        );
+        (prefix.kv, prefix.valid)
     }
 
     /// Feeds one token per sample at `position`; returns its hidden state.
@@ -299,13 +287,32 @@ impl Vlia {
         })
     }
 
-    fn expert_positions(&self, prefix_len: usize, batch: usize, device: &Device) -> Tensor<2, Int> {
-        positions(
-            batch,
-            prefix_len + self.slots(),
-            1 + self.expert.horizon,
-            device,
-        )
+    /// The expert's conditioning: the cache, its mask, positions after the intention
+    /// slots (present or not), the embodiment and its real dimensions.
+    fn expert_context(
+        &self,
+        cache: KvCache,
+        context_valid: &[Vec<bool>],
+        prefix_len: usize,
+        inputs: &VliaInputs,
+    ) -> ExpertContext {
+        let b = context_valid.len();
+        let device = inputs.states.device();
+        ExpertContext {
+            cache,
+            mask: self.expert_mask(context_valid, &device),
+            positions: positions(
+                b,
+                prefix_len + self.slots(),
+                1 + self.expert.horizon,
+                &device,
+            ),
+            embodiments: inputs.embodiments.clone(),
+            action_dims: inputs
+                .action_dims
+                .clone()
+                .reshape([b, 1, vlia_core::UNIFIED_DIM]),
+        }
     }
 
     /// The training losses. Noise, flow times and intention dropout are drawn from `rng`.
@@ -376,25 +383,15 @@ impl Vlia {
         let noise = normal_tensor(rng, [b, h, d], &device);
         let times: Vec<f32> = (0..b).map(|_| rng.random::<f32>()).collect();
         let time = Tensor::<1>::from_floats(times.as_slice(), &device);
-        let t3 = time.clone().reshape([b, 1, 1]);
-        // Paper convention: a_tau = tau * a + (1 - tau) * eps, target velocity a - eps.
-        let dims = inputs.action_dims.clone().reshape([b, 1, d]);
-        let noisy =
-            (targets.actions.clone() * t3.clone() + noise.clone() * (t3.neg() + 1.0)) * dims;
-        let target = targets.actions.clone() - noise;
-        let velocity = self.expert.velocity(
-            &cache,
-            self.expert_mask(&context_valid, &device),
-            self.expert_positions(p, b, &device),
+        let context = self.expert_context(cache, &context_valid, p, inputs);
+        let action = self.expert.loss(
+            &context,
             inputs.states.clone(),
-            noisy,
+            targets.actions.clone(),
+            targets.action_mask.clone(),
+            noise,
             time,
-            inputs.embodiments.clone(),
         );
-        let weight = targets.action_mask.clone().sum().clamp_min(1.0);
-        let action = ((velocity - target).powf_scalar(2.0) * targets.action_mask.clone())
-            .sum()
-            .div(weight);
         let total =
             action.clone() * settings.lambda_action + intent.clone() * settings.lambda_intent;
         VliaLoss {
@@ -447,30 +444,14 @@ impl Vlia {
         let intention_time = started.elapsed();
 
         let started = Instant::now();
-        let mask = self.expert_mask(&context_valid, &device);
-        let pos = self.expert_positions(p, b, &device);
-        let steps = settings.euler_steps.max(1);
-        let dt = 1.0 / steps as f64;
-        let [_, _, d] = noise.dims();
-        let dims = inputs.action_dims.clone().reshape([b, 1, d]);
-        let mut x = noise * dims.clone();
-        for i in 0..steps {
-            let time = Tensor::<1>::full([b], i as f64 * dt, &device);
-            let v = self.expert.velocity(
-                &cache,
-                mask.clone(),
-                pos.clone(),
-                inputs.states.clone(),
-                x.clone(),
-                time,
-                inputs.embodiments.clone(),
-            );
-            x = (x + v * dt) * dims.clone();
-        }
+        let context = self.expert_context(cache, &context_valid, p, inputs);
+        let actions =
+            self.expert
+                .sample(&context, inputs.states.clone(), noise, settings.euler_steps);
         let _ = device.sync();
         VliaOutput {
             intention,
-            actions: x,
+            actions,
             prefix_time,
             intention_time,
             expert_time: started.elapsed(),

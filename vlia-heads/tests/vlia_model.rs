@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_backbones::PaliGemmaConfig;
 use vlia_backbones::mask::{block_causal_mask, positions};
-use vlia_heads::action_expert::ActionExpertConfig;
+use vlia_heads::flow_expert::FlowExpertConfig;
 use vlia_heads::vlia::{Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets, normal_tensor};
 
 const H: usize = 4;
@@ -18,7 +18,7 @@ const T: usize = 5;
 fn config() -> VliaConfig {
     VliaConfig::new(
         PaliGemmaConfig::tiny(30),
-        ActionExpertConfig::tiny(H, 2),
+        FlowExpertConfig::tiny(H, 2),
         K,
         16,
         T,

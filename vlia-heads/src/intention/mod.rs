@@ -173,7 +173,7 @@ mod tests {
             .sum_dim(1)
             .reshape([3])
             .into_data()
-            .to_vec()
+            .try_to_vec()
             .unwrap();
         assert_eq!(per_sample[1], 0.0, "{per_sample:?}");
         assert!(per_sample[0] > 0.0 && per_sample[2] > 0.0);

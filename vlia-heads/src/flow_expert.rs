@@ -17,7 +17,7 @@ use crate::time_embedding::time_embedding;
 /// Sizes of the action expert. Depth, heads, KV heads and head_dim must equal the VLM's,
 /// since both share each layer's attention.
 #[derive(Config, Debug, PartialEq)]
-pub struct ActionExpertConfig {
+pub struct FlowExpertConfig {
     pub width: usize,
     pub depth: usize,
     pub mlp_dim: usize,
@@ -34,20 +34,20 @@ pub struct ActionExpertConfig {
     pub rope_base: f64,
 }
 
-impl ActionExpertConfig {
+impl FlowExpertConfig {
     /// For unit tests (pairs with the `tiny` VLM).
     pub fn tiny(horizon: usize, num_embodiments: usize) -> Self {
-        ActionExpertConfig::new(32, 2, 64, 2, 1, 32, horizon, num_embodiments)
+        FlowExpertConfig::new(32, 2, 64, 2, 1, 32, horizon, num_embodiments)
     }
 
     /// The embedded default: width 128, depth 4, 4 heads, 1 KV head, head_dim 64, MLP 512.
     pub fn small(horizon: usize, num_embodiments: usize) -> Self {
-        ActionExpertConfig::new(128, 4, 512, 4, 1, 64, horizon, num_embodiments)
+        FlowExpertConfig::new(128, 4, 512, 4, 1, 64, horizon, num_embodiments)
     }
 
     /// openpi's `gemma_300m` (pairs with PaliGemma-3B).
     pub fn gemma_300m(horizon: usize, num_embodiments: usize) -> Self {
-        ActionExpertConfig::new(1024, 18, 4096, 8, 1, 256, horizon, num_embodiments)
+        FlowExpertConfig::new(1024, 18, 4096, 8, 1, 256, horizon, num_embodiments)
     }
 
     /// Checks that this expert can share attention with `vlm`.
@@ -62,7 +62,7 @@ impl ActionExpertConfig {
         Ok(())
     }
 
-    pub fn init(&self, device: &Device) -> ActionExpert {
+    pub fn init(&self, device: &Device) -> FlowExpert {
         let gemma = GemmaConfig::new(
             1,
             self.width,
@@ -77,7 +77,7 @@ impl ActionExpertConfig {
         let decoder = gemma.init(device);
         let norm = GemmaRmsNormConfig::new(self.width);
         let linear = |i, o| LinearConfig::new(i, o).init(device);
-        ActionExpert {
+        FlowExpert {
             layers: decoder
                 .layers
                 .into_iter()
@@ -112,7 +112,7 @@ pub struct ExpertLayer {
 
 /// The expert.
 #[derive(Module, Debug)]
-pub struct ActionExpert {
+pub struct FlowExpert {
     pub layers: Vec<ExpertLayer>,
     pub norm: GemmaRmsNorm,
     pub state_in: Linear,
@@ -126,7 +126,7 @@ pub struct ActionExpert {
     pub horizon: usize,
 }
 
-impl ActionExpert {
+impl FlowExpert {
     /// The predicted flow velocity of `noisy` actions at `time`.
     ///
     /// # Shapes

@@ -3,8 +3,12 @@
 //! Intention heads (gaze binning variants, [`intention`]), the flow-matching action
 //! expert and the composed VLIA model.
 
+pub mod error;
 pub mod flow_expert;
 pub mod flow_matching;
 pub mod intention;
+pub mod model_config;
+pub mod model_inputs;
+pub mod policy;
 pub mod time_embedding;
 pub mod vlia;

@@ -1,0 +1,133 @@
+//! From a collated [`Batch`] to model tensors: text through the tokenizer, gaze through
+//! the intention head, embodiments to indices and their real dimensions.
+
+use std::sync::Arc;
+
+use burn::prelude::*;
+
+use vlia_backbones::tokenizer::TextTokenizer;
+use vlia_core::{Batch, Embodiment, GazePoint, IntentionHead, UNIFIED_DIM};
+
+use crate::error::{HeadsError, Result};
+use crate::vlia::{VliaInputs, VliaTargets};
+
+/// Everything needed to turn batches into tensors for one model.
+#[derive(Clone, Debug)]
+pub struct InputBuilder {
+    pub tokenizer: Arc<dyn TextTokenizer>,
+    pub head: Arc<dyn IntentionHead>,
+    /// Index = the embodiment id the model's embedding uses.
+    pub embodiments: Vec<Arc<dyn Embodiment>>,
+    /// Text positions (instructions are padded to this many tokens).
+    pub text_len: usize,
+}
+
+impl InputBuilder {
+    /// The id of embodiment `name`.
+    pub fn embodiment_index(&self, name: &str) -> Result<usize> {
+        self.embodiments
+            .iter()
+            .position(|e| e.name() == name)
+            .ok_or_else(|| {
+                let known: Vec<&str> = self.embodiments.iter().map(|e| e.name()).collect();
+                HeadsError::Invalid(format!(
+                    "the model knows embodiments [{}], not `{name}`",
+                    known.join(", ")
+                ))
+            })
+    }
+
+    /// Text ids `[B, T]` and their validity.
+    pub fn text(
+        &self,
+        instructions: &[String],
+        device: &Device,
+    ) -> Result<(Tensor<2, Int>, Vec<Vec<bool>>)> {
+        let mut ids = Vec::with_capacity(instructions.len() * self.text_len);
+        let mut valid = Vec::with_capacity(instructions.len());
+        for text in instructions {
+            let (row, ok) = self.tokenizer.encode_padded(text, self.text_len)?;
+            ids.extend(row.into_iter().map(i64::from));
+            valid.push(ok);
+        }
+        let b = instructions.len();
+        Ok((
+            Tensor::<1, Int>::from_ints(ids.as_slice(), device).reshape([b, self.text_len]),
+            valid,
+        ))
+    }
+
+    /// Embodiment ids `[B]` and real dimensions `[B, 48]`.
+    pub fn embodiment_tensors(
+        &self,
+        names: &[String],
+        device: &Device,
+    ) -> Result<(Tensor<1, Int>, Tensor<2>)> {
+        let mut ids = Vec::with_capacity(names.len());
+        let mut dims = Vec::with_capacity(names.len() * UNIFIED_DIM);
+        for name in names {
+            let i = self.embodiment_index(name)?;
+            ids.push(i as i64);
+            dims.extend(self.embodiments[i].action_mask().as_weights());
+        }
+        let b = names.len();
+        Ok((
+            Tensor::<1, Int>::from_ints(ids.as_slice(), device),
+            Tensor::<1>::from_floats(dims.as_slice(), device).reshape([b, UNIFIED_DIM]),
+        ))
+    }
+
+    /// Model inputs of `batch` (whose states are already normalised).
+    pub fn inputs(&self, batch: &Batch, device: &Device) -> Result<VliaInputs> {
+        let b = batch.size;
+        let (h, w) = (
+            batch.image_size.height as usize,
+            batch.image_size.width as usize,
+        );
+        let images =
+            Tensor::<1>::from_floats(batch.images.as_slice(), device).reshape([b, 3, h, w]);
+        let (text, text_valid) = self.text(&batch.instructions, device)?;
+        let states =
+            Tensor::<1>::from_floats(batch.states.as_slice(), device).reshape([b, UNIFIED_DIM]);
+        let (embodiments, action_dims) = self.embodiment_tensors(&batch.embodiments, device)?;
+        Ok(VliaInputs {
+            images,
+            text,
+            text_valid,
+            states,
+            embodiments,
+            action_dims,
+        })
+    }
+
+    /// Training targets of `batch` (actions already normalised).
+    pub fn targets(&self, batch: &Batch, device: &Device) -> Result<VliaTargets> {
+        let (b, h) = (batch.size, batch.horizon);
+        let actions =
+            Tensor::<1>::from_floats(batch.actions.as_slice(), device).reshape([b, h, UNIFIED_DIM]);
+        let action_mask = Tensor::<1>::from_floats(batch.action_loss_mask.as_slice(), device)
+            .reshape([b, h, UNIFIED_DIM]);
+        let k = self.head.tokens_per_intention();
+        let mut intention = Vec::with_capacity(b);
+        let mut gaze_valid = Vec::with_capacity(b);
+        for i in 0..b {
+            let valid = batch.gaze_mask[i] > 0.5 && k > 0;
+            let tokens = if valid {
+                self.head.encode(
+                    GazePoint::new(batch.gaze[2 * i], batch.gaze[2 * i + 1]),
+                    batch.image_size,
+                )?
+            } else {
+                vec![0; k]
+            };
+            intention.push(tokens);
+            gaze_valid.push(valid);
+        }
+        Ok(VliaTargets {
+            actions,
+            action_mask,
+            intention,
+            gaze_valid,
+        })
+    }
+}

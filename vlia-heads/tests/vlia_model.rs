@@ -2,7 +2,7 @@
 //! uncached forward pass, masks cut gradients exactly where they should, and the model
 //! overfits a batch.
 
-use burn::optim::{AdamWConfig, GradientsParams, Optimizer};
+use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::StdRng;

@@ -119,7 +119,10 @@ pub fn read_hf_config(path: &Path) -> Result<HfPaliGemmaConfig> {
     {
         return Err(bad(format!("rope_type `{kind}` is not supported")));
     }
-    if t.num_attention_heads % t.num_key_value_heads.max(1) != 0 {
+    if !t
+        .num_attention_heads
+        .is_multiple_of(t.num_key_value_heads.max(1))
+    {
         return Err(bad(
             "num_attention_heads must be a multiple of num_key_value_heads".into(),
         ));

@@ -101,6 +101,22 @@ impl FlowExpertConfig {
     }
 }
 
+/// What the expert is conditioned on besides the state.
+#[derive(Clone, Debug)]
+pub struct ExpertContext {
+    /// The VLM's keys and values of the prefix (and intention tokens).
+    pub cache: KvCache,
+    /// `[B, 1, 1 + H, cache + 1 + H]`, `true` = may not attend.
+    pub mask: Option<Tensor<4, Bool>>,
+    /// `[B, 1 + H]` positions of the state and action tokens.
+    pub positions: Tensor<2, Int>,
+    /// `[B]` embodiment indices.
+    pub embodiments: Tensor<1, Int>,
+    /// `[B, 1, 48]`: 1 on the embodiment's real dimensions; padded ones stay exactly 0 in
+    /// every noisy action the expert sees.
+    pub action_dims: Tensor<3>,
+}
+
 /// One expert block; its attention keys/values are appended to the VLM's.
 #[derive(Module, Debug)]
 pub struct ExpertLayer {
@@ -130,23 +146,21 @@ impl FlowExpert {
     /// The predicted flow velocity of `noisy` actions at `time`.
     ///
     /// # Shapes
-    /// - context: the VLM cache over `P` positions
-    /// - mask: `[batch, 1, 1 + H, P + 1 + H]`, `true` = may not attend
-    /// - state: `[batch, 48]`; noisy: `[batch, H, 48]`; time: `[batch]`; embodiment: `[batch]`
-    /// - positions: `[batch, 1 + H]`
+    /// - context: the VLM cache over `P` positions, the mask
+    ///   `[batch, 1, 1 + H, P + 1 + H]`, positions `[batch, 1 + H]`, embodiments `[batch]`
+    /// - state: `[batch, 48]`; noisy: `[batch, H, 48]`; time: `[batch]`
     /// - output: `[batch, H, 48]`
     pub fn velocity(
         &self,
-        context: &KvCache,
-        mask: Option<Tensor<4, Bool>>,
-        positions: Tensor<2, Int>,
+        context: &ExpertContext,
         state: Tensor<2>,
         noisy: Tensor<3>,
         time: Tensor<1>,
-        embodiment: Tensor<1, Int>,
     ) -> Tensor<3> {
         let [b, h, _] = noisy.dims();
-        let body = self.embodiment.forward(embodiment.reshape([b, 1])); // [b, 1, w]
+        let body = self
+            .embodiment
+            .forward(context.embodiments.clone().reshape([b, 1])); // [b, 1, w]
         let state_token = self.state_in.forward(state).reshape([b, 1, self.width]) + body.clone();
         let time = time_embedding(time, self.width)
             .reshape([b, 1, self.width])
@@ -156,13 +170,17 @@ impl FlowExpert {
             self.time_in.forward(Tensor::cat(vec![actions, time], 2)),
         ));
         let mut x = Tensor::cat(vec![state_token, fused + body], 1);
-        for (layer, cached) in self.layers.iter().zip(&context.layers) {
-            let (q, k, v) = layer
-                .attention
-                .qkv(layer.input_layernorm.forward(x.clone()), positions.clone());
+        for (layer, cached) in self.layers.iter().zip(&context.cache.layers) {
+            let (q, k, v) = layer.attention.qkv(
+                layer.input_layernorm.forward(x.clone()),
+                context.positions.clone(),
+            );
             let keys = Tensor::cat(vec![cached.keys.clone(), k], 2);
             let values = Tensor::cat(vec![cached.values.clone(), v], 2);
-            x = x.clone() + layer.attention.attend(q, keys, values, mask.clone());
+            x = x.clone()
+                + layer
+                    .attention
+                    .attend(q, keys, values, context.mask.clone());
             x = x.clone() + layer.mlp.forward(layer.post_attention_layernorm.forward(x));
         }
         self.action_out

@@ -6,46 +6,9 @@
 
 use burn::prelude::*;
 
-use vlia_backbones::KvCache;
 use vlia_core::ActionExpert;
 
-use crate::flow_expert::FlowExpert;
-
-/// What the expert is conditioned on besides the state.
-#[derive(Clone, Debug)]
-pub struct ExpertContext {
-    /// The VLM's keys and values of the prefix (and intention tokens).
-    pub cache: KvCache,
-    /// `[B, 1, 1 + H, cache + 1 + H]`, `true` = may not attend.
-    pub mask: Option<Tensor<4, Bool>>,
-    /// `[B, 1 + H]` positions of the state and action tokens.
-    pub positions: Tensor<2, Int>,
-    /// `[B]` embodiment indices.
-    pub embodiments: Tensor<1, Int>,
-    /// `[B, 1, 48]`: 1 on the embodiment's real dimensions; padded ones stay exactly 0 in
-    /// every noisy action the expert sees.
-    pub action_dims: Tensor<3>,
-}
-
-impl FlowExpert {
-    fn velocity_in(
-        &self,
-        context: &ExpertContext,
-        state: Tensor<2>,
-        noisy: Tensor<3>,
-        time: Tensor<1>,
-    ) -> Tensor<3> {
-        self.velocity(
-            &context.cache,
-            context.mask.clone(),
-            context.positions.clone(),
-            state,
-            noisy,
-            time,
-            context.embodiments.clone(),
-        )
-    }
-}
+use crate::flow_expert::{ExpertContext, FlowExpert};
 
 impl ActionExpert for FlowExpert {
     type Context = ExpertContext;
@@ -68,7 +31,7 @@ impl ActionExpert for FlowExpert {
         let noisy = (actions.clone() * t.clone() + noise.clone() * (t.neg() + 1.0))
             * context.action_dims.clone();
         let target = actions - noise;
-        let velocity = self.velocity_in(context, state, noisy, time);
+        let velocity = self.velocity(context, state, noisy, time);
         let weight = loss_mask.clone().sum().clamp_min(1.0);
         ((velocity - target).powf_scalar(2.0) * loss_mask)
             .sum()
@@ -89,7 +52,7 @@ impl ActionExpert for FlowExpert {
         let mut x = noise * context.action_dims.clone();
         for i in 0..steps {
             let time = Tensor::<1>::full([b], i as f64 * dt, &device);
-            let v = self.velocity_in(context, state.clone(), x.clone(), time);
+            let v = self.velocity(context, state.clone(), x.clone(), time);
             x = (x + v * dt) * context.action_dims.clone();
         }
         x

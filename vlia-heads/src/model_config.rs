@@ -42,7 +42,7 @@ pub fn vlia_config(
             )));
         }
     } else {
-        if image_size % vlm.vision.patch_size != 0 {
+        if !image_size.is_multiple_of(vlm.vision.patch_size) {
             return Err(HeadsError::Invalid(format!(
                 "image size {image_size} is not a multiple of the patch size {}",
                 vlm.vision.patch_size

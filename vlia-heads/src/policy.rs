@@ -29,14 +29,14 @@ pub struct VliaPolicy {
 }
 
 impl VliaPolicy {
-    /// `seed` drives the flow's initial noise (and intention sampling).
+    /// A policy with CoT on and greedy intention decoding; `seed` drives the flow's
+    /// initial noise (and intention sampling).
     pub fn new(
         model: Vlia,
         settings: VliaSettings,
         builder: InputBuilder,
         stats: DatasetStats,
         normalization: NormMode,
-        cot: bool,
         device: Device,
         seed: u64,
     ) -> Self {
@@ -46,7 +46,7 @@ impl VliaPolicy {
             builder,
             stats,
             normalization,
-            cot,
+            cot: true,
             temperature: None,
             device,
             rng: StdRng::seed_from_u64(seed),

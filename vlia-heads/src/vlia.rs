@@ -25,8 +25,8 @@ use rand_distr::{Distribution, StandardNormal};
 use vlia_backbones::mask::positions;
 use vlia_backbones::{KvCache, PaliGemma, PaliGemmaConfig};
 
+use crate::flow_expert::ExpertContext;
 use crate::flow_expert::{FlowExpert, FlowExpertConfig};
-use crate::flow_matching::ExpertContext;
 use vlia_core::{ActionExpert, Backbone};
 
 /// Sizes of a VLIA model.

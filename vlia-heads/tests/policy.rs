@@ -140,7 +140,6 @@ fn the_policy_returns_a_gaze_point_and_native_actions() {
         builder,
         stats,
         NormMode::ZScore,
-        true,
         device,
         3,
     );

@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_backbones::PaliGemmaConfig;
 use vlia_backbones::mask::{block_causal_mask, positions};
-use vlia_heads::flow_expert::FlowExpertConfig;
+use vlia_heads::flow_expert::{ExpertContext, FlowExpertConfig};
 use vlia_heads::vlia::{Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets, normal_tensor};
 
 const H: usize = 4;
@@ -165,15 +165,16 @@ fn cached_inference_equals_an_uncached_full_forward() {
         .reshape([b, 1, 1 + H, keys]);
     for s in 0..5 {
         let time = Tensor::<1>::full([b], s as f64 / 5.0, &device);
-        let v = model.expert.velocity(
-            &cache,
-            Some(mask.clone()),
-            positions(b, total, 1 + H, &device),
-            inputs.states.clone(),
-            x.clone(),
-            time,
-            inputs.embodiments.clone(),
-        );
+        let context = ExpertContext {
+            cache: cache.clone(),
+            mask: Some(mask.clone()),
+            positions: positions(b, total, 1 + H, &device),
+            embodiments: inputs.embodiments.clone(),
+            action_dims: dims.clone(),
+        };
+        let v = model
+            .expert
+            .velocity(&context, inputs.states.clone(), x.clone(), time);
         x = (x + v * 0.2) * dims.clone();
     }
     let diff = (x - out.actions).abs().max().into_scalar::<f32>();

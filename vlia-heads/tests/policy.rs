@@ -41,6 +41,22 @@ fn setup() -> (ModelConfig, InputBuilder) {
     (model, builder)
 }
 
+fn tiny_model(
+    model_config: &ModelConfig,
+    builder: &InputBuilder,
+    device: &Device,
+) -> vlia_heads::vlia::Vlia {
+    let config = vlia_config(
+        model_config,
+        builder.head.as_ref(),
+        builder.tokenizer.vocab_size(),
+        2,
+        32,
+    )
+    .unwrap();
+    config.init(device).unwrap()
+}
+
 fn sample(human: bool) -> Sample {
     let size = ImageSize::new(32, 32).unwrap();
     let aloha_dims = ActionMask::first(14).unwrap();
@@ -68,15 +84,7 @@ fn sample(human: bool) -> Sample {
 fn batches_become_inputs_and_a_finite_loss() {
     let (model_config, builder) = setup();
     let device = Device::flex();
-    let config = vlia_config(
-        &model_config,
-        builder.head.as_ref(),
-        builder.tokenizer.vocab_size(),
-        2,
-        32,
-    )
-    .unwrap();
-    let model = config.init(&device).unwrap();
+    let model = tiny_model(&model_config, &builder, &device);
     let batch = Batch::collate(&[sample(true), sample(false)]).unwrap();
     let inputs = builder.inputs(&batch, &device).unwrap();
     let targets = builder.targets(&batch, &device).unwrap();
@@ -115,15 +123,7 @@ fn batches_become_inputs_and_a_finite_loss() {
 fn the_policy_returns_a_gaze_point_and_native_actions() {
     let (model_config, builder) = setup();
     let device = Device::flex();
-    let config = vlia_config(
-        &model_config,
-        builder.head.as_ref(),
-        builder.tokenizer.vocab_size(),
-        2,
-        32,
-    )
-    .unwrap();
-    let model = config.init(&device).unwrap();
+    let model = tiny_model(&model_config, &builder, &device);
     let mut stats = DatasetStats::default();
     for name in ["human_hands", "aloha"] {
         stats.embodiments.insert(

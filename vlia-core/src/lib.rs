@@ -15,6 +15,7 @@
 //! - the compute device, chosen at run time ([`device`]).
 
 pub mod action_layout;
+pub mod augment;
 pub mod batch;
 pub mod camera;
 pub mod config;
@@ -26,9 +27,11 @@ pub mod frames;
 pub mod gaze;
 pub mod gaze_filter;
 pub mod gaze_resample;
+pub mod grad_clip;
 pub mod hand_pose;
 pub mod image;
 pub mod io;
+pub mod lr_schedule;
 pub mod model_traits;
 pub mod normalization;
 pub mod registry;

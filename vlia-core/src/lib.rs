@@ -8,7 +8,10 @@
 //! - gaze coordinates, metrics, the saccade/confidence filter and resampling
 //!   ([`gaze`], [`gaze_filter`], [`gaze_resample`]);
 //! - samples, observations and batches ([`sample`], [`batch`], [`image`]);
-//! - normalisation statistics ([`normalization`]);
+//! - normalisation statistics ([`normalization`]); training building blocks: synchronised
+//!   image + gaze augmentation ([`augment`]), the human:robot mixture ([`mixture`]), the
+//!   learning-rate schedule ([`lr_schedule`]), global-norm clipping ([`grad_clip`]);
+//! - samples on disk ([`sample_store`]);
 //! - the plug-in traits: [`Embodiment`] with its [`Registry`], and the model-side
 //!   [`IntentionHead`], [`Backbone`], [`ActionExpert`], [`Policy`] ([`model_traits`]);
 //! - experiment configs with located, actionable errors ([`config`], [`config_load`]);
@@ -32,6 +35,7 @@ pub mod hand_pose;
 pub mod image;
 pub mod io;
 pub mod lr_schedule;
+pub mod mixture;
 pub mod model_traits;
 pub mod normalization;
 pub mod registry;

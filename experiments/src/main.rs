@@ -10,7 +10,7 @@ use clap::{Parser, Subcommand};
 
 /// VLIA: Vision-Language-Intention-Action models (GazeVLA) in Rust.
 #[derive(Debug, Parser)]
-#[command(name = "vlia", version, about, long_about = None)]
+#[command(name = "vlia", version, about = "VLIA: Vision-Language-Intention-Action models (GazeVLA) in Rust", long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

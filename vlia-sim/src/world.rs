@@ -5,7 +5,8 @@
 
 use vlia_core::camera::PinholeIntrinsics;
 use vlia_core::config::WorldConfig;
-use vlia_core::{CoreError, Embodiment, ImageSize, Result, Sample, UnifiedVector};
+use vlia_core::normalization::{DatasetStats, EmbodimentStats, NormStatsBuilder};
+use vlia_core::{CoreError, Embodiment, ImageSize, Result, Sample, UNIFIED_DIM, UnifiedVector};
 use vlia_embodiments::aloha::Aloha;
 
 use crate::eval::ClosedLoopConfig;
@@ -172,5 +173,58 @@ impl GazeWorld {
             }
         }
         Ok(out)
+    }
+}
+
+impl GazeWorld {
+    /// Normalisation statistics of states and actions per embodiment, over every
+    /// `stride`-th frame of the sources training uses (`wild` too when `include_wild`).
+    /// Only real dimensions count: the embodiment's action mask, and for humans the
+    /// present hand.
+    pub fn norm_stats(
+        &mut self,
+        robot: &dyn Embodiment,
+        horizon: usize,
+        stride: usize,
+        include_wild: bool,
+    ) -> Result<DatasetStats> {
+        let mut builders: std::collections::BTreeMap<String, (NormStatsBuilder, NormStatsBuilder)> =
+            Default::default();
+        let mut sources = vec![Source::HumanOnTask, Source::Robot];
+        if include_wild {
+            sources.push(Source::HumanWild);
+        }
+        for source in sources {
+            let lengths = self.frames(source);
+            for (index, n) in lengths.into_iter().enumerate() {
+                for t in (0..n).step_by(stride.max(1)) {
+                    let sample = self.sample(source, index, t, horizon, robot)?;
+                    let (state, action) =
+                        builders
+                            .entry(sample.embodiment.clone())
+                            .or_insert_with(|| {
+                                (
+                                    NormStatsBuilder::new(UNIFIED_DIM),
+                                    NormStatsBuilder::new(UNIFIED_DIM),
+                                )
+                            });
+                    state.push(&sample.state, &sample.loss_mask(0).0)?;
+                    for (step, a) in sample.actions.iter().enumerate() {
+                        action.push(a, &sample.loss_mask(step).0)?;
+                    }
+                }
+            }
+        }
+        let mut stats = DatasetStats::default();
+        for (name, (state, action)) in builders {
+            stats.embodiments.insert(
+                name,
+                EmbodimentStats {
+                    state: state.finish(),
+                    action: action.finish(),
+                },
+            );
+        }
+        Ok(stats)
     }
 }

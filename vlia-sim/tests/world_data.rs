@@ -1,0 +1,66 @@
+//! GazeWorld as a data source: samples from every source and normalisation statistics
+//! that only count real dimensions.
+
+use vlia_core::config::WorldConfig;
+use vlia_core::{Embodiment, LayoutKind};
+use vlia_embodiments::aloha::Aloha;
+use vlia_sim::world::{GazeWorld, Source};
+
+fn small_world() -> GazeWorld {
+    let config = WorldConfig {
+        human_on_task_clips: 3,
+        human_wild_clips: 2,
+        robot_demos: 2,
+        ..WorldConfig::default()
+    };
+    let mut progress = Vec::new();
+    let world = GazeWorld::generate(&config, |done, total| progress.push((done, total))).unwrap();
+    assert_eq!(progress.last(), Some(&(7, 7)));
+    world
+}
+
+#[test]
+fn statistics_count_only_real_dimensions() {
+    let mut world = small_world();
+    let robot = Aloha::new(LayoutKind::ZeroPad);
+    let stats = world.norm_stats(&robot, 16, 3, true).unwrap();
+    let aloha = stats.get("aloha").unwrap();
+    assert!(aloha.action.count[..14].iter().all(|&c| c > 0));
+    assert!(aloha.action.count[14..].iter().all(|&c| c == 0));
+    // The gripper opens and closes: its statistics have a real spread.
+    assert!(
+        aloha.action.std[6] > 0.1 || aloha.action.std[13] > 0.1,
+        "{:?}",
+        &aloha.action.std[..14]
+    );
+    let human = stats.get("human_hands").unwrap();
+    assert!(human.action.count.iter().any(|&c| c > 0));
+    // Wrist positions are metres in front of the camera.
+    let z = human.action.mean[2].max(human.action.mean[24 + 2]);
+    assert!(z > 0.2 && z < 1.0, "{z}");
+}
+
+#[test]
+fn every_source_yields_valid_samples_in_both_robot_layouts() {
+    let mut world = small_world();
+    for layout in [LayoutKind::ZeroPad, LayoutKind::Aligned] {
+        let robot = Aloha::new(layout);
+        for source in [Source::HumanOnTask, Source::HumanWild, Source::Robot] {
+            let samples = world.samples(source, 8, 10, &robot).unwrap();
+            assert!(!samples.is_empty());
+            for s in &samples {
+                s.validate().unwrap();
+                assert_eq!(s.horizon(), 8);
+                if source == Source::Robot {
+                    assert!(!s.gaze.valid);
+                    assert_eq!(s.action_mask, robot.action_mask());
+                }
+            }
+        }
+    }
+    assert!(
+        world
+            .sample(Source::Robot, 99, 0, 8, &Aloha::new(LayoutKind::ZeroPad))
+            .is_err()
+    );
+}

@@ -10,7 +10,7 @@ use vlia_embodiments::viperx;
 use crate::catalogue::{PLATE_HEIGHT, PLATE_RADIUS, PLATE_RGB, Shape};
 use crate::raycast::{Primitive, V3};
 use crate::render::Body;
-use crate::scene::SceneObject;
+use crate::scene::{Scene, SceneObject};
 
 const SKIN_RGB: [f32; 3] = [0.86, 0.66, 0.52];
 const SLEEVE_RGB: [f32; 3] = [0.25, 0.35, 0.55];
@@ -65,6 +65,15 @@ pub fn plate_body(centre: Point3<f64>) -> Body {
         albedo: PLATE_RGB,
         casts_shadow: false,
     }
+}
+
+/// The plate and the objects of `scene` at `positions` (one per object).
+pub fn scene_bodies(scene: &Scene, positions: &[Point3<f64>]) -> Vec<Body> {
+    let mut bodies = vec![plate_body(scene.plate)];
+    for (object, position) in scene.objects.iter().zip(positions) {
+        bodies.push(object_body(object, *position));
+    }
+    bodies
 }
 
 /// Where the fingers start on a hand, in the wrist frame (x towards the fingers, y to the

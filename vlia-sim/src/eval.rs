@@ -8,7 +8,7 @@ use nalgebra::Point3;
 use vlia_core::{CoreError, GazePoint, Observation, Policy, Result};
 use vlia_embodiments::aloha::Aloha;
 
-use crate::render::{Renderer, Stage};
+use crate::render::Renderer;
 use crate::scene::{Scene, Split};
 use crate::sim::{Outcome, RobotSim, SimConfig, check_chunk};
 
@@ -84,12 +84,11 @@ pub fn oracle_intention(sim: &RobotSim, renderer: &Renderer) -> OracleIntention 
 /// Renders the robot's current observation.
 pub fn observe(sim: &RobotSim, renderer: &mut Renderer) -> Observation {
     let scene = sim.scene();
-    let stage = Stage {
-        table: scene.table,
-        background: scene.background,
-        lighting: scene.lighting,
-    };
-    let image = renderer.render(&stage, &sim.bodies(), &sim.aloha().rig().world_from_camera);
+    let image = renderer.render(
+        &scene.stage(),
+        &sim.bodies(),
+        &sim.aloha().rig().world_from_camera,
+    );
     Observation {
         image,
         instruction: scene.instruction.clone(),

@@ -17,10 +17,10 @@ use vlia_core::{
     UnifiedVector,
 };
 
-use crate::bodies::{hand_bodies, knuckles, object_body, plate_body};
+use crate::bodies::{hand_bodies, knuckles, scene_bodies};
 use crate::catalogue::PLATE_HEIGHT;
 use crate::language::Task;
-use crate::render::{Renderer, Stage};
+use crate::render::Renderer;
 use crate::scene::{Audience, Scene, Split};
 
 /// Knobs of human demonstrations.
@@ -368,17 +368,9 @@ impl HumanClip {
     /// The head-camera image of frame `t`.
     pub fn render(&self, t: usize, renderer: &mut Renderer) -> Image {
         let frame = &self.frames[t.min(self.frames.len() - 1)];
-        let mut bodies = vec![plate_body(self.scene.plate)];
-        for (o, p) in self.scene.objects.iter().zip(&frame.object_positions) {
-            bodies.push(object_body(o, *p));
-        }
+        let mut bodies = scene_bodies(&self.scene, &frame.object_positions);
         bodies.extend(hand_bodies(&frame.hand, self.hand));
-        let stage = Stage {
-            table: self.scene.table,
-            background: self.scene.background,
-            lighting: self.scene.lighting,
-        };
-        renderer.render(&stage, &bodies, &frame.world_from_camera)
+        renderer.render(&self.scene.stage(), &bodies, &frame.world_from_camera)
     }
 
     /// Every frame's hands in the unified layout, in the camera frame of frame 0; the idle

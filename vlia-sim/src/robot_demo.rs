@@ -8,10 +8,10 @@ use nalgebra::Point3;
 use vlia_core::{Embodiment, GazeLabel, HandMask, Image, LayoutKind, Policy, Result, Sample};
 use vlia_embodiments::aloha::Aloha;
 
-use crate::bodies::{aloha_bodies, object_body, plate_body};
+use crate::bodies::{aloha_bodies, scene_bodies};
 use crate::eval::{ClosedLoopConfig, observe};
 use crate::expert::ScriptedExpert;
-use crate::render::{Renderer, Stage};
+use crate::render::Renderer;
 use crate::scene::{Scene, Split};
 use crate::sim::{Outcome, RobotSim};
 
@@ -77,17 +77,9 @@ impl RobotDemo {
     /// The head-camera image of frame `t`.
     pub fn render(&self, t: usize, renderer: &mut Renderer, aloha: &Aloha) -> Image {
         let frame = &self.frames[t.min(self.frames.len() - 1)];
-        let mut bodies = vec![plate_body(self.scene.plate)];
-        for (o, p) in self.scene.objects.iter().zip(&frame.object_positions) {
-            bodies.push(object_body(o, *p));
-        }
+        let mut bodies = scene_bodies(&self.scene, &frame.object_positions);
         bodies.extend(aloha_bodies(aloha, &frame.state));
-        let stage = Stage {
-            table: self.scene.table,
-            background: self.scene.background,
-            lighting: self.scene.lighting,
-        };
-        renderer.render(&stage, &bodies, &aloha.rig().world_from_camera)
+        renderer.render(&self.scene.stage(), &bodies, &aloha.rig().world_from_camera)
     }
 
     /// The training sample at frame `t`: state at `t`, the next `horizon` commands (the

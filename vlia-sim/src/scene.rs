@@ -270,6 +270,15 @@ impl Scene {
         }
     }
 
+    /// The table, background and light of this scene.
+    pub fn stage(&self) -> crate::render::Stage {
+        crate::render::Stage {
+            table: self.table,
+            background: self.background,
+            lighting: self.lighting,
+        }
+    }
+
     /// The instructed object.
     pub fn target_object(&self) -> &SceneObject {
         &self.objects[self.target]

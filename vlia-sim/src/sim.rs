@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Point3, Translation3};
 use vlia_core::{CoreError, Embodiment, Hand, Result};
 use vlia_embodiments::aloha::Aloha;
 
-use crate::bodies::{aloha_bodies, object_body, plate_body};
+use crate::bodies::{aloha_bodies, scene_bodies};
 use crate::catalogue::{PLATE_HEIGHT, PLATE_RADIUS};
 use crate::render::Body;
 use crate::scene::Scene;
@@ -207,10 +207,7 @@ impl RobotSim {
 
     /// Everything to draw for the current state.
     pub fn bodies(&self) -> Vec<Body> {
-        let mut bodies = vec![plate_body(self.scene.plate)];
-        for (object, position) in self.scene.objects.iter().zip(&self.positions) {
-            bodies.push(object_body(object, *position));
-        }
+        let mut bodies = scene_bodies(&self.scene, &self.positions);
         bodies.extend(aloha_bodies(&self.aloha, &self.state));
         bodies
     }

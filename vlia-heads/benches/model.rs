@@ -1,8 +1,10 @@
 //! Model speed on the CPU (Burn flex): one training step (forward + backward + AdamW) at
 //! batch 8 and 32, and one inference call (CoT + 10 Euler steps) split into prefix,
-//! intention decoding and expert steps, for the `tiny` and `small` presets.
+//! intention decoding and expert steps, for the `tiny` (32x32 and 64x64 images) and
+//! `small` presets.
 //!
-//! `cargo bench -p vlia-heads --bench model` (add `-- tiny` to run one preset).
+//! `cargo bench -p vlia-heads --bench model` (add `-- tiny`, `-- tiny64` or `-- small` to
+//! run one preset).
 
 use std::time::{Duration, Instant};
 
@@ -25,6 +27,12 @@ fn config(preset: &str) -> VliaConfig {
             PaliGemmaConfig::tiny(64),
             FlowExpertConfig::tiny(HORIZON, 2),
         ),
+        // `tiny` at GazeWorld's default 64x64 images (64 image tokens instead of 16).
+        "tiny64" => {
+            let mut vlm = PaliGemmaConfig::tiny(64);
+            vlm.vision.image_size = 64;
+            (vlm, FlowExpertConfig::tiny(HORIZON, 2))
+        }
         _ => (
             PaliGemmaConfig::small(64),
             FlowExpertConfig::small(HORIZON, 2),
@@ -74,9 +82,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn main() {
     let only = std::env::args()
         .skip(1)
-        .find(|a| a == "tiny" || a == "small");
+        .find(|a| ["tiny", "tiny64", "small"].contains(&a.as_str()));
     println!("VLIA model benchmark, Burn flex CPU backend, median of timed repetitions");
-    for preset in ["tiny", "small"] {
+    for preset in ["tiny", "tiny64", "small"] {
         if only.as_deref().is_some_and(|o| o != preset) {
             continue;
         }
@@ -88,7 +96,7 @@ fn main() {
         for b in [8usize, 32] {
             let (inputs, targets) = batch(b, image, &device);
             let mut rng = StdRng::seed_from_u64(1);
-            let reps = if preset == "tiny" { 10 } else { 3 };
+            let reps = if preset == "small" { 3 } else { 10 };
             let mut times = Vec::new();
             for i in 0..=reps {
                 let start = Instant::now();

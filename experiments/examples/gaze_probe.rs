@@ -82,6 +82,8 @@ fn main() {
     )
     .unwrap();
     let device = Device::flex().autodiff();
+    // Burn draws initial weights from its own RNG: seed it, or runs differ.
+    device.seed(0);
     let mut model = config.init(&device).unwrap();
     let settings = vlia_settings(&model_config);
     let mut optim = AdamWConfig::new()
@@ -90,11 +92,16 @@ fn main() {
         .with_weight_decay(0.0)
         .init();
 
-    // Held out: the last 5 on-task clips, every 4th frame with a valid gaze label.
+    // Held out: the last 5 on-task clips, every 4th frame with a valid gaze label, once
+    // the eyes have left their unpredictable first look for the target (then the plate).
     let on_task = world.frames(Source::HumanOnTask);
     let wild = world.frames(Source::HumanWild);
+    let fps = vlia_core::gaze_resample::DEFAULT_FPS;
     let held_out: Vec<(usize, usize)> = (45..50)
-        .flat_map(|c| (0..on_task[c]).step_by(4).map(move |t| (c, t)))
+        .flat_map(|c| {
+            let fixating = ((world.on_task[c].clip.gaze_to_target_s + 0.1) * fps).ceil() as usize;
+            (fixating..on_task[c]).step_by(4).map(move |t| (c, t))
+        })
         .collect();
     let eval: Vec<Sample> = held_out
         .iter()

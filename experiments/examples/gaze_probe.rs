@@ -12,13 +12,14 @@ use burn::prelude::*;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use vlia_backbones::tokenizer::WordTokenizer;
-use vlia_core::config::{IntentionHeadConfig, ModelConfig, ModelPreset, WorldConfig};
+use vlia_core::config::{
+    EmbodimentSpec, IntentionHeadConfig, ModelConfig, ModelPreset, WorldConfig,
+};
 use vlia_core::grad_clip::clip_global_norm;
 use vlia_core::lr_schedule::warmup_cosine;
 use vlia_core::normalization::{DatasetStats, NormMode};
-use vlia_core::{Batch, Embodiment, LayoutKind, Sample, UNIFIED_DIM};
+use vlia_core::{Batch, LayoutKind, Sample, UNIFIED_DIM};
 use vlia_embodiments::aloha::Aloha;
-use vlia_heads::intention::intention_head;
 use vlia_heads::model_config::{vlia_config, vlia_settings};
 use vlia_heads::model_inputs::InputBuilder;
 use vlia_heads::vlia::normal_tensor;
@@ -62,17 +63,20 @@ fn main() {
         ..ModelConfig::default()
     };
     model_config.intention_head = IntentionHeadConfig::AxisBins { bins: 32 };
-    let registry = vlia_embodiments::builtin_registry();
-    let embodiments: Vec<Arc<dyn Embodiment>> = ["human_hands", "aloha"]
+    let specs: Vec<EmbodimentSpec> = ["human_hands", "aloha"]
         .iter()
-        .map(|n| registry.build(n, LayoutKind::ZeroPad).unwrap())
+        .map(|n| EmbodimentSpec {
+            name: n.to_string(),
+            layout: LayoutKind::ZeroPad,
+        })
         .collect();
-    let builder = InputBuilder {
-        tokenizer: Arc::new(WordTokenizer::new(&vlia_sim::language::vocabulary())),
-        head: intention_head(&model_config.intention_head),
-        embodiments,
-        text_len: 12,
-    };
+    let builder = InputBuilder::new(
+        &model_config,
+        &specs,
+        &vlia_embodiments::builtin_registry(),
+        Arc::new(WordTokenizer::new(&vlia_sim::language::vocabulary())),
+    )
+    .unwrap();
     let config = vlia_config(
         &model_config,
         builder.head.as_ref(),

@@ -9,7 +9,7 @@ use crate::flow_expert::FlowExpertConfig;
 use crate::vlia::{VliaConfig, VliaSettings};
 
 /// Text positions of each preset (the issue's `small`: 16).
-fn text_len(preset: ModelPreset) -> usize {
+pub fn text_len(preset: ModelPreset) -> usize {
     match preset {
         ModelPreset::Tiny => 12,
         ModelPreset::Small => 16,

@@ -6,7 +6,8 @@ use std::sync::Arc;
 use burn::prelude::*;
 
 use vlia_backbones::tokenizer::TextTokenizer;
-use vlia_core::{Batch, Embodiment, GazePoint, IntentionHead, UNIFIED_DIM};
+use vlia_core::config::{EmbodimentSpec, ModelConfig};
+use vlia_core::{Batch, Embodiment, GazePoint, IntentionHead, Registry, UNIFIED_DIM};
 
 use crate::error::{HeadsError, Result};
 use crate::vlia::{VliaInputs, VliaTargets};
@@ -23,6 +24,27 @@ pub struct InputBuilder {
 }
 
 impl InputBuilder {
+    /// The builder a run needs: the intention head and text length of `model`, and the
+    /// embodiments of `specs` (in that order: their index is the model's embodiment id)
+    /// built from `registry`.
+    pub fn new(
+        model: &ModelConfig,
+        specs: &[EmbodimentSpec],
+        registry: &Registry,
+        tokenizer: Arc<dyn TextTokenizer>,
+    ) -> Result<Self> {
+        let embodiments = specs
+            .iter()
+            .map(|spec| registry.build(&spec.name, spec.layout))
+            .collect::<vlia_core::Result<Vec<_>>>()?;
+        Ok(InputBuilder {
+            tokenizer,
+            head: crate::intention::intention_head(&model.intention_head),
+            embodiments,
+            text_len: crate::model_config::text_len(model.preset),
+        })
+    }
+
     /// The id of embodiment `name`.
     pub fn embodiment_index(&self, name: &str) -> Result<usize> {
         self.embodiments

@@ -7,13 +7,12 @@ use burn::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_backbones::tokenizer::WordTokenizer;
-use vlia_core::config::{IntentionHeadConfig, ModelConfig, ModelPreset};
+use vlia_core::config::{EmbodimentSpec, IntentionHeadConfig, ModelConfig, ModelPreset};
 use vlia_core::normalization::{DatasetStats, EmbodimentStats, NormMode, NormStats};
 use vlia_core::{
-    ActionMask, Batch, Embodiment, GazeLabel, GazePoint, HandMask, Image, ImageSize, LayoutKind,
-    Observation, Policy, Sample, UNIFIED_DIM,
+    ActionMask, Batch, GazeLabel, GazePoint, HandMask, Image, ImageSize, LayoutKind, Observation,
+    Policy, Sample, UNIFIED_DIM,
 };
-use vlia_heads::intention::intention_head;
 use vlia_heads::model_config::{vlia_config, vlia_settings};
 use vlia_heads::model_inputs::InputBuilder;
 use vlia_heads::policy::VliaPolicy;
@@ -25,19 +24,22 @@ fn setup() -> (ModelConfig, InputBuilder) {
         ..ModelConfig::default()
     };
     model.intention_head = IntentionHeadConfig::AxisBins { bins: 16 };
-    let registry = vlia_embodiments::builtin_registry();
-    let embodiments: Vec<Arc<dyn Embodiment>> = ["human_hands", "aloha"]
+    let specs: Vec<EmbodimentSpec> = ["human_hands", "aloha"]
         .iter()
-        .map(|n| registry.build(n, LayoutKind::ZeroPad).unwrap())
+        .map(|n| EmbodimentSpec {
+            name: n.to_string(),
+            layout: LayoutKind::ZeroPad,
+        })
         .collect();
-    let builder = InputBuilder {
-        tokenizer: Arc::new(WordTokenizer::new(&[
+    let builder = InputBuilder::new(
+        &model,
+        &specs,
+        &vlia_embodiments::builtin_registry(),
+        Arc::new(WordTokenizer::new(&[
             "put", "the", "red", "cube", "on", "plate",
         ])),
-        head: intention_head(&model.intention_head),
-        embodiments,
-        text_len: 12,
-    };
+    )
+    .unwrap();
     (model, builder)
 }
 

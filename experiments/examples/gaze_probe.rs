@@ -26,15 +26,9 @@ use vlia_heads::vlia::normal_tensor;
 use vlia_sim::world::{GazeWorld, Source};
 
 fn normalised(mut s: Sample, stats: &DatasetStats) -> Sample {
-    let e = stats
-        .get(&s.embodiment)
+    stats
+        .normalize_sample(NormMode::ZScore, &mut s)
         .expect("stats for every embodiment");
-    e.state
-        .normalize(NormMode::ZScore, &mut s.state)
-        .expect("48-D");
-    for a in &mut s.actions {
-        e.action.normalize(NormMode::ZScore, a).expect("48-D");
-    }
     s
 }
 

@@ -53,6 +53,53 @@ enum Command {
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
     },
+    /// Train a config: pre-training on human clips (`train.pretrain_steps`), then
+    /// post-training on robot + human data (`train.steps`), with checkpoints under
+    /// `<run.output_dir>/<run.name>/`.
+    Train {
+        /// Experiment TOML file.
+        #[arg(long)]
+        config: PathBuf,
+        /// Continue from the run folder's latest checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Stop with a checkpoint once this many steps are done (resume later).
+        #[arg(long)]
+        stop_after: Option<usize>,
+        /// Compute device: flex, ndarray or wgpu (the last two need their cargo features).
+        #[arg(long, default_value = "flex")]
+        device: vlia_core::DeviceChoice,
+    },
+    /// Evaluate a checkpoint: offline human metrics, closed-loop success in every split,
+    /// intention transfer, counterfactual following and a prediction figure.
+    Eval {
+        /// A checkpoint written by `vlia train` (`.../checkpoints/step_*.safetensors`).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The experiment TOML it was trained with (its [eval] section is used).
+        #[arg(long)]
+        config: PathBuf,
+        /// Override the config's chain-of-thought setting (`--cot false` = w/o CoT).
+        #[arg(long)]
+        cot: Option<bool>,
+        #[arg(long, default_value = "flex")]
+        device: vlia_core::DeviceChoice,
+    },
+    /// Run an ablation TOML: train the variants (sharing what they share), evaluate them
+    /// on the same trials, write results.md, results.json and figures.
+    Ablate {
+        /// Ablation TOML file (e.g. experiments/configs/ablation.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Preset (e.g. quick or full); default: the file's `default_preset`.
+        #[arg(long)]
+        preset: Option<String>,
+        /// Output folder instead of the file's `[ablation] output_dir`.
+        #[arg(long)]
+        output_dir: Option<PathBuf>,
+        #[arg(long, default_value = "flex")]
+        device: vlia_core::DeviceChoice,
+    },
     /// Generate the GazeWorld demonstrations of a config's `[world]` section.
     Gen {
         /// Experiment TOML file.
@@ -83,6 +130,24 @@ fn main() -> ExitCode {
             out,
             device,
         } => commands::hf_logits::run(&checkpoint, &inputs, &out, device),
+        Command::Train {
+            config,
+            resume,
+            stop_after,
+            device,
+        } => commands::train::run(&registry, &config, resume, stop_after, device),
+        Command::Eval {
+            checkpoint,
+            config,
+            cot,
+            device,
+        } => commands::eval::run(&registry, &checkpoint, &config, cot, device),
+        Command::Ablate {
+            config,
+            preset,
+            output_dir,
+            device,
+        } => commands::ablate::run(&registry, &config, preset, output_dir, device),
         Command::Gen {
             config,
             preview,

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
+use crate::augment::AugmentConfig;
 use crate::embodiment::LayoutKind;
 use crate::gaze_filter::GazeFilterConfig;
 use crate::normalization::NormMode;
@@ -183,6 +184,9 @@ pub struct DataConfig {
     pub fps: f64,
     #[serde(default)]
     pub gaze_filter: GazeFilterConfig,
+    /// Synchronised image + gaze augmentation of training samples; absent = none.
+    #[serde(default)]
+    pub augment: Option<AugmentConfig>,
 }
 
 impl Default for DataConfig {
@@ -192,14 +196,22 @@ impl Default for DataConfig {
             human_fraction: default_human_fraction(),
             fps: default_fps(),
             gaze_filter: GazeFilterConfig::default(),
+            augment: None,
         }
     }
 }
 
-/// `[train]`: optimisation.
+/// `[train]`: optimisation. A run is up to two phases: pre-training on in-the-wild human
+/// clips (`pretrain_steps`, 0 = none), then post-training on robot and on-task human
+/// samples mixed by `data.human_fraction` (`steps`). Each phase has its own warm-up and
+/// cosine decay and starts with a fresh optimiser, as the paper trains them separately.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
+    /// Pre-training steps on in-the-wild human data (0 = no pre-training).
+    #[serde(default)]
+    pub pretrain_steps: usize,
+    /// Post-training steps (robot + on-task human data).
     #[serde(default = "default_steps")]
     pub steps: usize,
     #[serde(default = "default_batch_size")]
@@ -207,6 +219,10 @@ pub struct TrainConfig {
     /// Peak learning rate after warm-up.
     #[serde(default = "default_learning_rate")]
     pub learning_rate: f64,
+    /// Learning rate the cosine decays to at the end of each phase.
+    #[serde(default = "default_min_learning_rate")]
+    pub min_learning_rate: f64,
+    /// Linear warm-up steps at the start of each phase.
     #[serde(default = "default_warmup_steps")]
     pub warmup_steps: usize,
     #[serde(default)]
@@ -217,22 +233,34 @@ pub struct TrainConfig {
     /// Decay of an exponential moving average of the weights; absent = no EMA.
     #[serde(default)]
     pub ema_decay: Option<f64>,
-    /// Steps at the start with the vision tower and VLM frozen (the paper's warm-up).
+    /// Steps at the start of the first phase with the vision tower and VLM (intention
+    /// head included) frozen, so that only the action expert trains (the paper's warm-up).
     #[serde(default)]
     pub frozen_backbone_steps: usize,
+    /// Write a checkpoint every this many steps (and always at the end of a phase).
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: usize,
+    /// Start from the model weights of this checkpoint (e.g. a shared pre-training);
+    /// optimiser and step start fresh.
+    #[serde(default)]
+    pub init_from: Option<PathBuf>,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
+            pretrain_steps: 0,
             steps: default_steps(),
             batch_size: default_batch_size(),
             learning_rate: default_learning_rate(),
+            min_learning_rate: default_min_learning_rate(),
             warmup_steps: default_warmup_steps(),
             weight_decay: 0.0,
             grad_clip_norm: default_grad_clip_norm(),
             ema_decay: None,
             frozen_backbone_steps: 0,
+            checkpoint_every: default_checkpoint_every(),
+            init_from: None,
         }
     }
 }
@@ -251,6 +279,15 @@ pub struct EvalConfig {
     /// variant faces the same trials.
     #[serde(default = "default_eval_seed")]
     pub seed: u64,
+    /// Held-out on-task human clips for the offline gaze and hand metrics.
+    #[serde(default = "default_held_out_clips")]
+    pub held_out_clips: usize,
+    /// Robot scenes of the counterfactual-instruction test (each needs two objects).
+    #[serde(default = "default_counterfactual_scenes")]
+    pub counterfactual_scenes: usize,
+    /// Evaluate the EMA weights when the run keeps them.
+    #[serde(default = "default_true")]
+    pub use_ema: bool,
 }
 
 impl Default for EvalConfig {
@@ -259,6 +296,9 @@ impl Default for EvalConfig {
             trials_id: default_trials_id(),
             trials_ood: default_trials_ood(),
             seed: default_eval_seed(),
+            held_out_clips: default_held_out_clips(),
+            counterfactual_scenes: default_counterfactual_scenes(),
+            use_ema: true,
         }
     }
 }
@@ -381,6 +421,18 @@ fn default_batch_size() -> usize {
 }
 fn default_learning_rate() -> f64 {
     1e-4
+}
+fn default_min_learning_rate() -> f64 {
+    1e-5
+}
+fn default_checkpoint_every() -> usize {
+    500
+}
+fn default_held_out_clips() -> usize {
+    10
+}
+fn default_counterfactual_scenes() -> usize {
+    20
 }
 fn default_warmup_steps() -> usize {
     100
@@ -567,34 +619,70 @@ impl DataConfig {
             0.0,
             1.0,
         );
+        if let Some(augment) = &self.augment
+            && let Err(e) = augment.validate()
+        {
+            c.check(false, "augment", || e.to_string());
+        }
     }
 }
 
 impl TrainConfig {
+    /// The phases that run, in order, with their step counts.
+    pub fn phase_steps(&self) -> Vec<(&'static str, usize)> {
+        [
+            ("pretrain_steps", self.pretrain_steps),
+            ("steps", self.steps),
+        ]
+        .into_iter()
+        .filter(|(_, n)| *n > 0)
+        .collect()
+    }
+
     fn check(&self, problems: &mut Vec<ConfigProblem>) {
         let mut c = Checker {
             prefix: "train",
             problems,
         };
-        c.at_least("steps", self.steps, 1);
+        let phases = self.phase_steps();
+        c.check(!phases.is_empty(), "steps", || {
+            "a run needs steps: set train.steps and/or train.pretrain_steps above 0".into()
+        });
         c.at_least("batch_size", self.batch_size, 1);
         c.positive("learning_rate", self.learning_rate);
-        c.check(self.warmup_steps <= self.steps, "warmup_steps", || {
-            format!(
-                "must not exceed train.steps ({}), got {}",
-                self.steps, self.warmup_steps
-            )
-        });
         c.check(
-            self.frozen_backbone_steps <= self.steps,
-            "frozen_backbone_steps",
+            self.min_learning_rate.is_finite()
+                && self.min_learning_rate >= 0.0
+                && self.min_learning_rate <= self.learning_rate,
+            "min_learning_rate",
             || {
                 format!(
-                    "must not exceed train.steps ({}), got {}",
-                    self.steps, self.frozen_backbone_steps
+                    "must be in [0, train.learning_rate = {}], got {}",
+                    self.learning_rate, self.min_learning_rate
                 )
             },
         );
+        for (key, n) in &phases {
+            c.check(self.warmup_steps <= *n, "warmup_steps", || {
+                format!(
+                    "must not exceed train.{key} ({n}): every phase warms up, got {}",
+                    self.warmup_steps
+                )
+            });
+        }
+        if let Some((key, n)) = phases.first() {
+            c.check(
+                self.frozen_backbone_steps <= *n,
+                "frozen_backbone_steps",
+                || {
+                    format!(
+                        "must not exceed the first phase, train.{key} ({n}), got {}",
+                        self.frozen_backbone_steps
+                    )
+                },
+            );
+        }
+        c.at_least("checkpoint_every", self.checkpoint_every, 1);
         c.in_range("weight_decay", self.weight_decay, 0.0, 1.0);
         c.positive("grad_clip_norm", self.grad_clip_norm);
         if let Some(decay) = self.ema_decay {
@@ -615,6 +703,7 @@ impl EvalConfig {
         };
         c.at_least("trials_id", self.trials_id, 1);
         c.at_least("trials_ood", self.trials_ood, 1);
+        c.at_least("held_out_clips", self.held_out_clips, 1);
     }
 }
 

@@ -201,6 +201,16 @@ impl DatasetStats {
         })
     }
 
+    /// Normalises a training sample's state and actions with its embodiment's statistics.
+    pub fn normalize_sample(&self, mode: NormMode, sample: &mut crate::Sample) -> Result<()> {
+        let stats = self.get(&sample.embodiment)?;
+        stats.state.normalize(mode, &mut sample.state)?;
+        for action in &mut sample.actions {
+            stats.action.normalize(mode, action)?;
+        }
+        Ok(())
+    }
+
     /// Writes the statistics as pretty JSON, atomically.
     pub fn save(&self, path: &Path) -> Result<()> {
         let json = serde_json::to_vec_pretty(self).map_err(|source| CoreError::Json {

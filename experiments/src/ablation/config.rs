@@ -1,0 +1,198 @@
+//! The ablation TOML: `[ablation]` (name, output folder, default preset), `[base]` (an
+//! experiment config without `[run]`, shared by every variant), `[presets.<name>]`
+//! (overrides merged over the base: step and trial counts) and `[[variants]]` (a name,
+//! whether it is pre-trained on human data, and `set` overrides merged last).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use vlia_core::Registry;
+use vlia_core::config::ExperimentConfig;
+use vlia_core::config_load::parse_config;
+
+use crate::error::{ExperimentError, Result};
+
+/// `[ablation]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AblationHeader {
+    pub name: String,
+    #[serde(default = "default_output_dir")]
+    pub output_dir: PathBuf,
+    /// The preset used when the command names none.
+    pub default_preset: String,
+    /// One-line description for the results page.
+    #[serde(default)]
+    pub description: String,
+}
+
+fn default_output_dir() -> PathBuf {
+    PathBuf::from("runs")
+}
+
+/// One row of the table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    /// The row label (also the folder name, slugged).
+    pub name: String,
+    /// Pre-train on in-the-wild human data (`train.pretrain_steps` of the preset) first.
+    pub pretrain: bool,
+    /// Overrides of the experiment config, merged over base and preset.
+    #[serde(default)]
+    pub set: toml::Table,
+}
+
+/// The whole file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AblationConfig {
+    pub ablation: AblationHeader,
+    pub base: toml::Table,
+    #[serde(default)]
+    pub presets: BTreeMap<String, toml::Table>,
+    pub variants: Vec<Variant>,
+}
+
+/// Merges `over` into `base`: tables recursively, everything else replaced. A table with
+/// a `kind` key (such as `model.intention_head`) names a variant with its own fields and
+/// replaces the base's table instead of merging into it.
+pub fn deep_merge(base: &mut toml::Table, over: &toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) if !o.contains_key("kind") => {
+                deep_merge(b, o)
+            }
+            _ => {
+                base.insert(key.clone(), value.clone());
+            }
+        }
+    }
+}
+
+/// A folder-safe version of a row label.
+pub fn slug(name: &str) -> String {
+    let mut s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    while s.contains("--") {
+        s = s.replace("--", "-");
+    }
+    s.trim_matches('-').to_string()
+}
+
+impl AblationConfig {
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| ExperimentError::file(path, e))?;
+        let config: AblationConfig =
+            toml::from_str(&text).map_err(|e| ExperimentError::file(path, format!("{e}")))?;
+        if config.variants.is_empty() {
+            return Err(ExperimentError::file(
+                path,
+                "`[[variants]]`: list at least one variant",
+            ));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for v in &config.variants {
+            if slug(&v.name).is_empty() || !seen.insert(slug(&v.name)) {
+                return Err(ExperimentError::file(
+                    path,
+                    format!(
+                        "variant `{}`: names must be unique and contain letters or digits",
+                        v.name
+                    ),
+                ));
+            }
+        }
+        Ok(config)
+    }
+
+    /// The preset to use: `requested`, or the file's default; an unknown name lists the
+    /// known ones.
+    pub fn preset<'a>(&'a self, requested: Option<&'a str>) -> Result<(&'a str, &'a toml::Table)> {
+        let name = requested.unwrap_or(&self.ablation.default_preset);
+        self.presets.get(name).map(|t| (name, t)).ok_or_else(|| {
+            ExperimentError::Invalid(format!(
+                "no preset `{name}`; this ablation has: {}",
+                self.presets.keys().cloned().collect::<Vec<_>>().join(", ")
+            ))
+        })
+    }
+
+    /// The full experiment config of `variant` under `preset`: base, then the preset, then
+    /// the variant's overrides, validated like any config file.
+    pub fn variant_config(
+        &self,
+        variant: &Variant,
+        preset: &toml::Table,
+        registry: &Registry,
+    ) -> Result<ExperimentConfig> {
+        let mut table = self.base.clone();
+        deep_merge(&mut table, preset);
+        deep_merge(&mut table, &variant.set);
+        // `[base.run]` may set the seed; the runner names the runs itself.
+        let run = table
+            .entry("run")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(run) = run {
+            run.insert("name".into(), toml::Value::String(slug(&variant.name)));
+        }
+        if !variant.pretrain {
+            // A variant without pre-training: the preset's pre-training steps do not apply.
+            let train = table
+                .entry("train")
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let toml::Value::Table(t) = train {
+                t.insert("pretrain_steps".into(), toml::Value::Integer(0));
+            }
+        }
+        let text = toml::to_string(&table).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+        let origin = format!("variant `{}` (base + preset + set)", variant.name);
+        let config: ExperimentConfig = parse_config(&text, &origin, registry)?;
+        if variant.pretrain && config.train.pretrain_steps == 0 {
+            return Err(ExperimentError::Invalid(format!(
+                "variant `{}` asks for pre-training but train.pretrain_steps is 0 in its preset",
+                variant.name
+            )));
+        }
+        Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merging_recurses_replaces_values_and_kinds() {
+        let mut base: toml::Table = toml::from_str(
+            "[train]\nsteps = 10\nbatch_size = 8\n[model.intention_head]\nkind = \"axis_bins\"\nbins = 32\n",
+        )
+        .unwrap();
+        let over: toml::Table =
+            toml::from_str("[train]\nsteps = 20\n[model.intention_head]\nkind = \"none\"\n")
+                .unwrap();
+        deep_merge(&mut base, &over);
+        assert_eq!(base["train"]["steps"].as_integer(), Some(20));
+        assert_eq!(base["train"]["batch_size"].as_integer(), Some(8));
+        let head = base["model"]["intention_head"].as_table().unwrap();
+        assert_eq!(head.len(), 1, "a `kind` table replaces: {head:?}");
+    }
+
+    #[test]
+    fn slugs_are_folder_safe() {
+        assert_eq!(
+            slug("ours (robot + human pretrain)"),
+            "ours-robot-human-pretrain"
+        );
+        assert_eq!(slug("ours w/o CoT"), "ours-w-o-cot");
+    }
+}

@@ -1,0 +1,11 @@
+//! `vlia ablate`: one TOML names the shared settings, presets and a list of variants; the
+//! runner trains what is needed (variants that share a pre-training, or a whole training,
+//! share it), evaluates every variant on the same seeded trials and writes the table.
+
+pub mod config;
+pub mod plan;
+pub mod results;
+pub mod runner;
+
+pub use config::{AblationConfig, Variant};
+pub use runner::{AblationOptions, AblationOutcome, run};

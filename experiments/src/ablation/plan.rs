@@ -1,0 +1,144 @@
+//! Which trainings an ablation needs. Variants whose configs agree on everything that
+//! affects a phase share that phase: one pre-training for every pre-trained variant with
+//! the same model and human data, one post-training for variants that differ only in
+//! inference settings (`ours` and `ours w/o CoT` are one trained model, evaluated twice).
+
+use std::path::{Path, PathBuf};
+
+use vlia_core::LayoutKind;
+use vlia_core::config::{ExperimentConfig, ModelConfig, RobotIntention};
+
+use crate::ablation::config::slug;
+use crate::error::{ExperimentError, Result};
+use crate::training::checkpoint;
+
+/// One training run of the plan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainJob {
+    /// Folder of the run (checkpoints, metrics, loss curve).
+    pub dir: PathBuf,
+    pub config: ExperimentConfig,
+    /// Row labels of the variants that use this run.
+    pub used_by: Vec<String>,
+}
+
+/// A variant's place in the plan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VariantPlan {
+    pub name: String,
+    /// Its full config (evaluation settings included).
+    pub config: ExperimentConfig,
+    pub pretrain: Option<usize>,
+    pub posttrain: usize,
+}
+
+/// The whole plan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    pub pretrains: Vec<TrainJob>,
+    pub posttrains: Vec<TrainJob>,
+    pub variants: Vec<VariantPlan>,
+}
+
+/// A stable 64-bit FNV-1a hash (std's hasher may change between Rust releases, and these
+/// hashes name folders that later runs reuse).
+fn fnv1a(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+fn key(config: &ExperimentConfig) -> Result<String> {
+    serde_json::to_string(config).map_err(|e| ExperimentError::Invalid(e.to_string()))
+}
+
+/// Settings that change nothing about the weights training produces.
+fn without_inference_settings(mut c: ExperimentConfig) -> ExperimentConfig {
+    let defaults = ModelConfig::default();
+    c.model.cot = defaults.cot;
+    c.model.euler_steps = defaults.euler_steps;
+    c.eval = Default::default();
+    c.run.name.clear();
+    c
+}
+
+/// The pre-training part of a variant: human data only, so the robot's layout, the
+/// human:robot share and robot-only settings do not matter.
+fn pretrain_config(variant: &ExperimentConfig) -> ExperimentConfig {
+    let mut c = without_inference_settings(variant.clone());
+    c.train.steps = 0;
+    c.train.init_from = None;
+    c.model.robot_intention = RobotIntention::default();
+    c.data.human_fraction = vlia_core::config::DataConfig::default().human_fraction;
+    c.world.robot_demos = 0;
+    for e in &mut c.embodiments {
+        e.layout = LayoutKind::ZeroPad;
+    }
+    c
+}
+
+fn add_job(
+    jobs: &mut Vec<TrainJob>,
+    config: ExperimentConfig,
+    dir: PathBuf,
+    variant: &str,
+) -> Result<usize> {
+    let k = key(&without_inference_settings(config.clone()))?;
+    for (i, job) in jobs.iter_mut().enumerate() {
+        if key(&without_inference_settings(job.config.clone()))? == k {
+            job.used_by.push(variant.to_string());
+            return Ok(i);
+        }
+    }
+    jobs.push(TrainJob {
+        dir,
+        config,
+        used_by: vec![variant.to_string()],
+    });
+    Ok(jobs.len() - 1)
+}
+
+/// Plans `variants` (name, config, pre-trained?) under `root`.
+pub fn plan(root: &Path, variants: &[(String, ExperimentConfig, bool)]) -> Result<Plan> {
+    let mut pretrains = Vec::new();
+    let mut posttrains = Vec::new();
+    let mut planned = Vec::new();
+    for (name, config, pretrained) in variants {
+        let pretrain = if *pretrained {
+            let mut p = pretrain_config(config);
+            let hash = fnv1a(&key(&p)?);
+            p.run.name = format!("pretrain-{hash:016x}");
+            p.run.output_dir = root.join("train");
+            let dir = p.run.output_dir.join(&p.run.name);
+            Some(add_job(&mut pretrains, p, dir, name)?)
+        } else {
+            None
+        };
+        let mut t = config.clone();
+        t.train.pretrain_steps = 0;
+        // The frozen-backbone warm-up belongs to pre-training.
+        t.train.frozen_backbone_steps = 0;
+        if let Some(p) = pretrain {
+            let job = &pretrains[p];
+            t.train.init_from = Some(checkpoint::path_for(
+                &job.dir.join("checkpoints"),
+                job.config.train.pretrain_steps,
+            ));
+        }
+        t.run.output_dir = root.join("train");
+        t.run.name = slug(name);
+        let dir = t.run.output_dir.join(&t.run.name);
+        let posttrain = add_job(&mut posttrains, t, dir, name)?;
+        planned.push(VariantPlan {
+            name: name.clone(),
+            config: config.clone(),
+            pretrain,
+            posttrain,
+        });
+    }
+    Ok(Plan {
+        pretrains,
+        posttrains,
+        variants: planned,
+    })
+}

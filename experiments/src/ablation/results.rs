@@ -1,0 +1,219 @@
+//! The ablation's results page: `results.md` in the paper's table layout (rows =
+//! variants, columns = ID and the OOD splits, successes/trials with a 95% interval, plus
+//! intention transfer and counterfactual following), `results.json` with everything
+//! measured, and `figures/success_rates.png`.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use vlia_core::config::{ExperimentConfig, IntentionHeadConfig};
+
+use crate::ablation::config::AblationConfig;
+use crate::error::{ExperimentError, Result};
+use crate::evaluation::EvalReport;
+use crate::figures::{RateBar, grouped_rates};
+
+/// One evaluated variant.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct VariantResult {
+    pub name: String,
+    pub config: ExperimentConfig,
+    pub pretrained: bool,
+    /// The checkpoint that was evaluated.
+    pub checkpoint: PathBuf,
+    pub figure_dir: PathBuf,
+    pub report: EvalReport,
+}
+
+/// How long one training took (`None` when a finished run was reused).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct JobTiming {
+    pub dir: PathBuf,
+    pub used_by: Vec<String>,
+    pub steps: usize,
+    pub seconds: Option<f64>,
+}
+
+/// `results.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AblationResults {
+    pub name: String,
+    pub preset: String,
+    pub finished_utc: String,
+    pub machine: String,
+    pub wall_seconds: f64,
+    pub trainings: Vec<JobTiming>,
+    pub variants: Vec<VariantResult>,
+}
+
+const COLUMNS: [&str; 4] = ["ID", "OOD-Position", "OOD-Object", "OOD-Scene"];
+
+/// CPU model and core count, for the record.
+pub fn machine_description() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{cpu}, {cores} cores usable, {}", std::env::consts::OS)
+}
+
+fn describe(v: &VariantResult) -> String {
+    let c = &v.config;
+    let head = match c.model.intention_head {
+        IntentionHeadConfig::None => "no intention".to_string(),
+        IntentionHeadConfig::AxisBins { bins } => format!("axis bins {bins}"),
+        IntentionHeadConfig::GridBins { bins } => format!("grid {bins}x{bins}"),
+        IntentionHeadConfig::LocTokens => "loc tokens".to_string(),
+    };
+    let layout = c
+        .embodiments
+        .iter()
+        .find(|e| e.name == vlia_embodiments::aloha::NAME)
+        .map_or("?", |e| e.layout.as_str());
+    format!(
+        "{}; post-train human share {}; {head}; CoT {}; ALOHA {layout}",
+        if v.pretrained {
+            "pre-trained on human data"
+        } else {
+            "no pre-training"
+        },
+        c.data.human_fraction,
+        if c.model.cot { "on" } else { "off" },
+    )
+}
+
+fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
+    let mut s = format!(
+        "# Ablation `{}` (preset `{}`)\n\n{}\n\nFinished {} on {}; wall time {:.1} min (trainings and evaluations, world generation included).\n\n",
+        results.name,
+        results.preset,
+        config.ablation.description,
+        results.finished_utc,
+        results.machine,
+        results.wall_seconds / 60.0
+    );
+    s.push_str("Closed-loop successes / trials (success rate, 95% Wilson interval). Every variant faces the same seeded scenes.\n\n");
+    s.push_str("| variant | ID | OOD-Position | OOD-Object | OOD-Scene | intention transfer (median % of diagonal) | counterfactual following |\n|---|---|---|---|---|---|---|\n");
+    for v in &results.variants {
+        let cells: Vec<String> = v
+            .report
+            .closed_loop
+            .iter()
+            .map(|s| s.success.cell())
+            .collect();
+        let transfer = v
+            .report
+            .intention_transfer
+            .as_ref()
+            .map_or("n/a".to_string(), |t| {
+                format!("{:.1}%", t.median_error_percent)
+            });
+        let counterfactual = v
+            .report
+            .counterfactual
+            .as_ref()
+            .map_or("n/a".to_string(), |c| {
+                format!("{} (chance {:.0}%)", c.followed.cell(), 100.0 * c.chance)
+            });
+        s.push_str(&format!(
+            "| {} | {} | {transfer} | {counterfactual} |\n",
+            v.name,
+            cells.join(" | ")
+        ));
+    }
+    s.push_str("\nOffline, on held-out on-task human clips (gaze error in % of the image diagonal; the centre guess always answers the image centre):\n\n| variant | gaze error | centre guess | fingertip | wrist | wrist rotation |\n|---|---|---|---|---|---|\n");
+    for v in &results.variants {
+        let o = &v.report.offline;
+        let pct = |x: Option<f64>| x.map_or("n/a".to_string(), |x| format!("{x:.1}%"));
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.2} cm | {:.2} cm | {:.1} deg |\n",
+            v.name,
+            pct(o.gaze_error_percent),
+            pct(o.centre_gaze_error_percent),
+            o.fingertip_error_cm,
+            o.wrist_error_cm,
+            o.wrist_rotation_error_deg
+        ));
+    }
+    s.push_str("\nVariants:\n\n");
+    for v in &results.variants {
+        s.push_str(&format!(
+            "- **{}**: {}. Evaluated `{}`; figure `{}`.\n",
+            v.name,
+            describe(v),
+            v.checkpoint.display(),
+            v.figure_dir.join("predictions.png").display()
+        ));
+    }
+    s.push_str("\nTrainings (shared where variants share a phase; each folder has `metrics.jsonl` and `loss_curve.png`):\n\n| run | used by | steps | wall time |\n|---|---|---|---|\n");
+    for t in &results.trainings {
+        s.push_str(&format!(
+            "| `{}` | {} | {} | {} |\n",
+            t.dir.display(),
+            t.used_by.join(", "),
+            t.steps,
+            t.seconds
+                .map_or("reused".to_string(), |x| format!("{:.0} s", x))
+        ));
+    }
+    s.push_str("\n![success rates](figures/success_rates.png)\n");
+    s
+}
+
+/// Writes `results.md`, `results.json` and the success-rate chart under `root`.
+pub fn write(
+    root: &Path,
+    config: &AblationConfig,
+    preset: &str,
+    rows: &[VariantResult],
+    timing: &[JobTiming],
+    wall_seconds: f64,
+) -> Result<(PathBuf, PathBuf)> {
+    let results = AblationResults {
+        name: config.ablation.name.clone(),
+        preset: preset.to_string(),
+        finished_utc: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
+        machine: machine_description(),
+        wall_seconds,
+        trainings: timing.to_vec(),
+        variants: rows.to_vec(),
+    };
+    let md_path = root.join("results.md");
+    let json_path = root.join("results.json");
+    vlia_core::io::atomic_write(&md_path, markdown(&results, config).as_bytes())?;
+    let json =
+        serde_json::to_vec_pretty(&results).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    vlia_core::io::atomic_write(&json_path, &json)?;
+    let bars: Vec<(String, Vec<RateBar>)> = rows
+        .iter()
+        .map(|v| {
+            (
+                v.name.clone(),
+                v.report
+                    .closed_loop
+                    .iter()
+                    .map(|s| RateBar {
+                        rate: s.success.rate,
+                        low: s.success.low,
+                        high: s.success.high,
+                    })
+                    .collect(),
+            )
+        })
+        .collect();
+    let figures = root.join("figures");
+    std::fs::create_dir_all(&figures).map_err(|e| ExperimentError::file(&figures, e))?;
+    grouped_rates(
+        "closed-loop success (95% intervals)",
+        &bars,
+        &COLUMNS,
+        &figures.join("success_rates.png"),
+    )?;
+    Ok((md_path, json_path))
+}

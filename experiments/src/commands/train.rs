@@ -1,0 +1,39 @@
+//! `vlia train`: one training run of a config (pre-training and/or post-training).
+
+use std::path::Path;
+
+use experiments::run_setup::RunSetup;
+use experiments::training::{TrainOptions, train};
+use vlia_core::{DeviceChoice, ExperimentConfig, Registry, load_config};
+
+pub fn run(
+    registry: &Registry,
+    config_path: &Path,
+    resume: bool,
+    stop_after: Option<usize>,
+    device: DeviceChoice,
+) -> Result<(), String> {
+    let config: ExperimentConfig = load_config(config_path, registry).map_err(|e| e.to_string())?;
+    let setup = RunSetup::new(&config, registry).map_err(|e| e.to_string())?;
+    let out_dir = config.run.output_dir.join(&config.run.name);
+    let outcome = train(
+        &setup,
+        &TrainOptions {
+            out_dir: out_dir.clone(),
+            resume,
+            stop_after,
+            device: device.device().map_err(|e| e.to_string())?,
+            progress: true,
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    println!(
+        "trained {} steps in {:.1} s; checkpoint {}; metrics {}; loss curve {}",
+        outcome.steps_done,
+        outcome.train_seconds,
+        outcome.checkpoint.display(),
+        out_dir.join("metrics.jsonl").display(),
+        out_dir.join("loss_curve.png").display()
+    );
+    Ok(())
+}

@@ -1,0 +1,174 @@
+//! Closed-loop success of a trained model in GazeWorld splits, and intention transfer:
+//! the gaze the model predicts on robot observations (which never carry gaze labels)
+//! against the projected position of the instructed object.
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+use vlia_core::gaze::gaze_error_percent;
+use vlia_core::normalization::DatasetStats;
+use vlia_core::{ImageSize, Policy};
+use vlia_heads::policy::VliaPolicy;
+use vlia_heads::vlia::Vlia;
+use vlia_sim::eval::{SplitResult, evaluate_split};
+use vlia_sim::scene::Split;
+use vlia_sim::world::GazeWorld;
+
+use crate::error::Result;
+use crate::evaluation::interval::Rate;
+use crate::run_setup::RunSetup;
+
+/// The splits of the paper's table, in its column order.
+pub const TABLE_SPLITS: [Split; 4] = [
+    Split::Id,
+    Split::OodPosition,
+    Split::OodObject,
+    Split::OodScene,
+];
+
+/// One split's outcome.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SplitSummary {
+    pub split: String,
+    pub success: Rate,
+    /// Mean episode length in steps (30 per second).
+    pub mean_steps: f64,
+    /// How failed episodes ended, with counts.
+    pub failures: Vec<(String, usize)>,
+}
+
+/// Predicted gaze on robot observations against the instructed object.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TransferSummary {
+    /// Episodes scored (their first observation, before anything has moved).
+    pub episodes: usize,
+    pub mean_error_percent: f64,
+    pub median_error_percent: f64,
+    /// Share of episodes whose predicted gaze is within 10% of the diagonal of the object.
+    pub within_10_percent: f64,
+}
+
+/// A policy around `model` (an inference copy).
+pub fn policy(
+    setup: &RunSetup,
+    model: &Vlia,
+    stats: &DatasetStats,
+    cot: bool,
+    device: &Device,
+    seed: u64,
+) -> VliaPolicy {
+    let mut policy = VliaPolicy::new(
+        model.clone(),
+        setup.settings,
+        setup.builder.clone(),
+        stats.clone(),
+        setup.config.data.normalization,
+        device.clone(),
+        seed,
+    );
+    policy.cot = cot;
+    policy
+}
+
+/// Trials of `split` in the config.
+pub fn trials(setup: &RunSetup, split: Split) -> usize {
+    if split == Split::Id {
+        setup.config.eval.trials_id
+    } else {
+        setup.config.eval.trials_ood
+    }
+}
+
+/// Runs every trial of `splits`; `on_episode` is called after each episode.
+pub fn run_splits(
+    setup: &RunSetup,
+    model: &Vlia,
+    stats: &DatasetStats,
+    splits: &[Split],
+    cot: bool,
+    device: &Device,
+    on_episode: &mut dyn FnMut(),
+) -> Result<Vec<SplitResult>> {
+    let config = &setup.config;
+    let closed_loop = GazeWorld::closed_loop(&config.world);
+    let mut renderer = GazeWorld::renderer(&config.world)?;
+    let mut results = Vec::new();
+    for &split in splits {
+        let mut episode = 0u64;
+        let result = evaluate_split(
+            split,
+            trials(setup, split),
+            config.eval.seed,
+            &closed_loop,
+            &mut renderer,
+            &mut |_| {
+                on_episode();
+                episode += 1;
+                Ok(Box::new(policy(
+                    setup,
+                    model,
+                    stats,
+                    cot,
+                    device,
+                    config.eval.seed + episode,
+                )) as Box<dyn Policy>)
+            },
+        )?;
+        on_episode();
+        results.push(result);
+    }
+    Ok(results)
+}
+
+/// Success rates, episode lengths and failure reasons per split.
+pub fn summarise(results: &[SplitResult]) -> Vec<SplitSummary> {
+    results
+        .iter()
+        .map(|r| {
+            let mut failures: Vec<(String, usize)> = Vec::new();
+            for reason in r.episodes.iter().filter_map(|e| e.failure.as_ref()) {
+                match failures.iter_mut().find(|(f, _)| f == reason) {
+                    Some((_, n)) => *n += 1,
+                    None => failures.push((reason.clone(), 1)),
+                }
+            }
+            SplitSummary {
+                split: r.split.name().to_string(),
+                success: Rate::wilson(r.successes, r.trials()),
+                mean_steps: r.episodes.iter().map(|e| e.steps as f64).sum::<f64>()
+                    / r.trials().max(1) as f64,
+                failures,
+            }
+        })
+        .collect()
+}
+
+/// Intention transfer over the first query of every episode (`None` when the policy
+/// predicted no gaze, e.g. with CoT off).
+pub fn transfer(results: &[SplitResult], size: ImageSize) -> Option<TransferSummary> {
+    let mut errors: Vec<f64> = results
+        .iter()
+        .flat_map(|r| r.episodes.iter())
+        .filter_map(|e| e.intention.first())
+        .filter_map(|record| {
+            record
+                .oracle
+                .target
+                .map(|t| f64::from(gaze_error_percent(record.predicted, t, size)))
+        })
+        .collect();
+    if errors.is_empty() {
+        return None;
+    }
+    errors.sort_by(f64::total_cmp);
+    let n = errors.len();
+    Some(TransferSummary {
+        episodes: n,
+        mean_error_percent: errors.iter().sum::<f64>() / n as f64,
+        median_error_percent: if n % 2 == 1 {
+            errors[n / 2]
+        } else {
+            0.5 * (errors[n / 2 - 1] + errors[n / 2])
+        },
+        within_10_percent: errors.iter().filter(|&&e| e <= 10.0).count() as f64 / n as f64,
+    })
+}

@@ -1,0 +1,199 @@
+//! Offline metrics on held-out on-task human clips, the paper's three numbers: gaze error
+//! (pixels and % of the image diagonal), fingertip and wrist position error (cm) and
+//! wrist rotation error (degrees), each over the whole predicted chunk.
+
+use burn::prelude::*;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use serde::{Deserialize, Serialize};
+use vlia_core::action_layout::{
+    Fingertip, fingertip_range, wrist_position_range, wrist_rotation_range,
+};
+use vlia_core::gaze::gaze_error_percent;
+use vlia_core::normalization::DatasetStats;
+use vlia_core::rotation::{Rot6d, geodesic_angle_deg};
+use vlia_core::{Batch, GazePoint, Hand, Sample, UNIFIED_DIM, UnifiedVector};
+use vlia_heads::vlia::{Vlia, normal_tensor};
+use vlia_sim::world::{GazeWorld, Source};
+
+use crate::error::{ExperimentError, Result};
+use crate::run_setup::RunSetup;
+use crate::training::batches::normalised;
+
+/// One held-out frame with the model's prediction.
+#[derive(Clone, Debug)]
+pub struct FramePrediction {
+    pub clip: usize,
+    pub frame: usize,
+    pub sample: Sample,
+    pub gaze: Option<GazePoint>,
+    /// Unnormalised unified action chunk.
+    pub actions: Vec<UnifiedVector>,
+}
+
+/// Means over held-out frames.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OfflineMetrics {
+    pub frames: usize,
+    /// Frames with a valid gaze label that the gaze means are taken over.
+    pub gaze_frames: usize,
+    pub gaze_error_px: Option<f64>,
+    pub gaze_error_percent: Option<f64>,
+    /// The same error for always answering the image centre (the baseline to beat).
+    pub centre_gaze_error_percent: Option<f64>,
+    pub fingertip_error_cm: f64,
+    pub wrist_error_cm: f64,
+    pub wrist_rotation_error_deg: f64,
+}
+
+/// Held-out clips: the scenes never overlap training's (their own seed range).
+pub fn held_out_world(setup: &RunSetup) -> Result<GazeWorld> {
+    let config = &setup.config;
+    let world = vlia_core::config::WorldConfig {
+        seed: config.eval.seed + HELD_OUT_SEED_OFFSET,
+        human_on_task_clips: config.eval.held_out_clips,
+        human_wild_clips: 0,
+        robot_demos: 0,
+        ..config.world.clone()
+    };
+    Ok(GazeWorld::generate(&world, |_, _| {})?)
+}
+
+/// Held-out clip seeds start here above `eval.seed` (robot trial scenes use `eval.seed..`).
+const HELD_OUT_SEED_OFFSET: u64 = 1 << 20;
+
+/// Every 4th frame of every held-out clip.
+const FRAME_STRIDE: usize = 4;
+
+/// Predicts every held-out frame.
+pub fn predict(
+    setup: &RunSetup,
+    model: &Vlia,
+    stats: &DatasetStats,
+    world: &mut GazeWorld,
+    cot: bool,
+    device: &Device,
+) -> Result<Vec<FramePrediction>> {
+    let config = &setup.config;
+    let mode = config.data.normalization;
+    let mut frames = Vec::new();
+    for (clip, n) in world.frames(Source::HumanOnTask).into_iter().enumerate() {
+        for t in (0..n).step_by(FRAME_STRIDE) {
+            let sample = world.sample(
+                Source::HumanOnTask,
+                clip,
+                t,
+                config.model.horizon,
+                setup.robot.as_ref(),
+            )?;
+            frames.push((clip, t, sample));
+        }
+    }
+    let mut rng = StdRng::seed_from_u64(config.eval.seed);
+    let mut out = Vec::with_capacity(frames.len());
+    for chunk in frames.chunks(32) {
+        let normalized: Vec<Sample> = chunk
+            .iter()
+            .map(|(_, _, s)| normalised(s.clone(), stats, mode))
+            .collect::<Result<_>>()?;
+        let batch = Batch::collate(&normalized)?;
+        let inputs = setup.builder.inputs(&batch, device)?;
+        let noise = normal_tensor(
+            &mut rng,
+            [chunk.len(), config.model.horizon, UNIFIED_DIM],
+            device,
+        );
+        let result = model.infer(&inputs, &setup.settings, cot, noise, None, &mut rng);
+        let values: Vec<f32> = result
+            .actions
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .map_err(|e| ExperimentError::Invalid(format!("{e:?}")))?;
+        let per_sample = config.model.horizon * UNIFIED_DIM;
+        for (i, (clip, t, sample)) in chunk.iter().enumerate() {
+            let gaze = match result.intention.get(i) {
+                Some(tokens) if !tokens.is_empty() => {
+                    Some(setup.builder.head.decode(tokens, sample.image.size())?)
+                }
+                _ => None,
+            };
+            let human = stats.get(&sample.embodiment)?;
+            let mut actions = Vec::with_capacity(config.model.horizon);
+            for step in values[i * per_sample..(i + 1) * per_sample].chunks_exact(UNIFIED_DIM) {
+                let mut v = [0.0f32; UNIFIED_DIM];
+                v.copy_from_slice(step);
+                human.action.unnormalize(mode, &mut v)?;
+                actions.push(v);
+            }
+            out.push(FramePrediction {
+                clip: *clip,
+                frame: *t,
+                sample: sample.clone(),
+                gaze,
+                actions,
+            });
+        }
+    }
+    Ok(out)
+}
+
+fn distance(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// The metrics of a set of predictions (positions are in metres in the unified layout).
+pub fn metrics(predictions: &[FramePrediction]) -> Result<OfflineMetrics> {
+    let mut gaze = Vec::new();
+    let mut centre = Vec::new();
+    let (mut tips, mut wrists, mut rotations) = (Vec::new(), Vec::new(), Vec::new());
+    for p in predictions {
+        let size = p.sample.image.size();
+        if p.sample.gaze.valid {
+            let centre_point = GazePoint::new(size.width as f32 / 2.0, size.height as f32 / 2.0);
+            centre.push(f64::from(gaze_error_percent(
+                centre_point,
+                p.sample.gaze.point,
+                size,
+            )));
+            if let Some(g) = p.gaze {
+                gaze.push((
+                    f64::from(g.distance(p.sample.gaze.point)),
+                    f64::from(gaze_error_percent(g, p.sample.gaze.point, size)),
+                ));
+            }
+        }
+        for (step, (pred, truth)) in p.actions.iter().zip(&p.sample.actions).enumerate() {
+            let hands = p.sample.hand_masks[step];
+            for hand in Hand::BOTH.into_iter().filter(|&h| hands.is_present(h)) {
+                let w = wrist_position_range(hand);
+                wrists.push(100.0 * distance(&pred[w.clone()], &truth[w]));
+                for finger in Fingertip::ALL {
+                    let r = fingertip_range(hand, finger);
+                    tips.push(100.0 * distance(&pred[r.clone()], &truth[r]));
+                }
+                let r = wrist_rotation_range(hand);
+                let a = Rot6d::from_f32(&pred[r.clone()])?.to_matrix()?;
+                let b = Rot6d::from_f32(&truth[r])?.to_matrix()?;
+                rotations.push(geodesic_angle_deg(&a, &b));
+            }
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let gaze_px: Vec<f64> = gaze.iter().map(|g| g.0).collect();
+    let gaze_pct: Vec<f64> = gaze.iter().map(|g| g.1).collect();
+    Ok(OfflineMetrics {
+        frames: predictions.len(),
+        gaze_frames: centre.len(),
+        gaze_error_px: (!gaze.is_empty()).then(|| mean(&gaze_px)),
+        gaze_error_percent: (!gaze.is_empty()).then(|| mean(&gaze_pct)),
+        centre_gaze_error_percent: (!centre.is_empty()).then(|| mean(&centre)),
+        fingertip_error_cm: mean(&tips),
+        wrist_error_cm: mean(&wrists),
+        wrist_rotation_error_deg: mean(&rotations),
+    })
+}

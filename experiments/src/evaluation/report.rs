@@ -1,0 +1,189 @@
+//! One model's whole evaluation, its JSON report and a printable summary.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+use vlia_core::normalization::DatasetStats;
+use vlia_heads::vlia::Vlia;
+use vlia_sim::scene::Split;
+
+use crate::error::{ExperimentError, Result};
+use crate::evaluation::closed_loop::{self, SplitSummary, TransferSummary};
+use crate::evaluation::counterfactual::{self, CounterfactualSummary};
+use crate::evaluation::offline::{self, OfflineMetrics};
+use crate::evaluation::prediction_figure;
+use crate::run_setup::{RunSetup, progress_bar};
+use crate::training::checkpoint;
+
+/// What to evaluate and where to put figures.
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    pub device: Device,
+    pub splits: Vec<Split>,
+    /// Predict intention before acting (the model's `cot`, or off for a w/o-CoT row).
+    pub cot: bool,
+    /// Folder for `predictions.png` (none = no figure).
+    pub figure_dir: Option<PathBuf>,
+    pub progress: bool,
+}
+
+/// Everything measured about one model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub cot: bool,
+    pub offline: OfflineMetrics,
+    pub closed_loop: Vec<SplitSummary>,
+    /// Only when the model predicts intention.
+    pub intention_transfer: Option<TransferSummary>,
+    pub counterfactual: Option<CounterfactualSummary>,
+    pub seconds: f64,
+}
+
+/// The weights a checkpoint evaluates with (EMA when kept and `eval.use_ema`) and its
+/// normalisation statistics.
+pub fn load_for_eval(
+    path: &Path,
+    setup: &RunSetup,
+    device: &Device,
+) -> Result<(Vlia, DatasetStats)> {
+    let meta = checkpoint::read_meta(path)?;
+    // Settings that change the weights' shapes or meaning must match; inference settings
+    // (cot, euler_steps) and [eval] may differ.
+    let shape = |c: &vlia_core::ExperimentConfig| {
+        (
+            c.model.preset,
+            c.model.horizon,
+            c.model.intention_head,
+            c.embodiments.clone(),
+            c.world.image_size,
+        )
+    };
+    if shape(&meta.config) != shape(&setup.config) {
+        return Err(ExperimentError::file(
+            path,
+            "the checkpoint was trained with another model preset, horizon, intention head, embodiment list or image size than this config has: evaluate with the config it was trained with",
+        ));
+    }
+    let loaded = checkpoint::load(path, setup.init_model(device)?)?;
+    let model = match (setup.config.eval.use_ema, loaded.ema) {
+        (true, Some(ema)) => ema,
+        _ => loaded.model,
+    };
+    Ok((model, loaded.meta.stats))
+}
+
+/// Evaluates `model`.
+pub fn evaluate(
+    setup: &RunSetup,
+    model: &Vlia,
+    stats: &DatasetStats,
+    options: &EvalOptions,
+) -> Result<EvalReport> {
+    let started = Instant::now();
+    let device = &options.device;
+    let mut held_out = offline::held_out_world(setup)?;
+    let predictions = offline::predict(setup, model, stats, &mut held_out, options.cot, device)?;
+    let offline_metrics = offline::metrics(&predictions)?;
+    let episodes: usize = options
+        .splits
+        .iter()
+        .map(|&s| closed_loop::trials(setup, s))
+        .sum();
+    let bar = progress_bar(episodes as u64, "closed loop")?;
+    if !options.progress {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let mut done = 0u64;
+    let results = closed_loop::run_splits(
+        setup,
+        model,
+        stats,
+        &options.splits,
+        options.cot,
+        device,
+        &mut || {
+            // Called when each episode starts, and once more after each split.
+            done += 1;
+            bar.set_position(done.saturating_sub(1).min(episodes as u64));
+        },
+    )?;
+    bar.finish_and_clear();
+    let size =
+        vlia_core::ImageSize::new(setup.config.world.image_size, setup.config.world.image_size)?;
+    let transfer = closed_loop::transfer(&results, size);
+    let (counterfactual, cases) = if options.cot && setup.builder.head.tokens_per_intention() > 0 {
+        let (summary, cases) = counterfactual::run(setup, model, stats, device)?;
+        (Some(summary), cases)
+    } else {
+        (None, Vec::new())
+    };
+    if let Some(dir) = &options.figure_dir {
+        prediction_figure::write(
+            &dir.join("predictions.png"),
+            &held_out,
+            &predictions,
+            &cases,
+        )?;
+    }
+    Ok(EvalReport {
+        cot: options.cot,
+        offline: offline_metrics,
+        closed_loop: closed_loop::summarise(&results),
+        intention_transfer: transfer,
+        counterfactual,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+impl EvalReport {
+    /// A Markdown summary.
+    pub fn markdown(&self) -> String {
+        let mut s = String::new();
+        let o = &self.offline;
+        let opt =
+            |v: Option<f64>, unit: &str| v.map_or("n/a".to_string(), |v| format!("{v:.2}{unit}"));
+        s.push_str(&format!(
+            "Offline, {} held-out human frames ({} with gaze labels):\n\n| gaze error | gaze error (centre guess) | fingertip | wrist | wrist rotation |\n|---|---|---|---|---|\n| {} ({}) | {} | {:.2} cm | {:.2} cm | {:.1} deg |\n\n",
+            o.frames,
+            o.gaze_frames,
+            opt(o.gaze_error_px, " px"),
+            opt(o.gaze_error_percent, "% of diagonal"),
+            opt(o.centre_gaze_error_percent, "%"),
+            o.fingertip_error_cm,
+            o.wrist_error_cm,
+            o.wrist_rotation_error_deg
+        ));
+        s.push_str(&format!(
+            "Closed loop (CoT {}):\n\n| split | success (95% interval) | mean steps |\n|---|---|---|\n",
+            if self.cot { "on" } else { "off" }
+        ));
+        for split in &self.closed_loop {
+            s.push_str(&format!(
+                "| {} | {} | {:.0} |\n",
+                split.split,
+                split.success.cell(),
+                split.mean_steps
+            ));
+        }
+        if let Some(t) = &self.intention_transfer {
+            s.push_str(&format!(
+                "\nIntention transfer ({} robot episodes, first observation): mean {:.1}%, median {:.1}% of the diagonal from the instructed object; {:.0}% within 10%.\n",
+                t.episodes,
+                t.mean_error_percent,
+                t.median_error_percent,
+                100.0 * t.within_10_percent
+            ));
+        }
+        if let Some(c) = &self.counterfactual {
+            s.push_str(&format!(
+                "Counterfactual following: {} of scenes (chance {:.0}%); original instruction on its object: {}.\n",
+                c.followed.cell(),
+                100.0 * c.chance,
+                c.original_on_target.cell()
+            ));
+        }
+        s
+    }
+}

@@ -1,0 +1,213 @@
+//! Charts with axes and labels (plotters, with the DejaVu font bundled by the `dejavu`
+//! crate so that no system font is needed): the loss curve of a training and the success
+//! rates of an ablation.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+use crate::error::{ExperimentError, Result};
+use crate::training::Phase;
+use crate::training::metrics_log::StepRecord;
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        // The bundled font is a valid TTF; failure would only mean unlabelled charts.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+}
+
+fn plot_error(path: &Path) -> impl Fn(String) -> ExperimentError + '_ {
+    move |e| ExperimentError::file(path, format!("cannot draw the chart: {e}"))
+}
+
+/// Total, action and intention losses against the step, log scale, with the start of
+/// post-training marked.
+pub fn loss_curve(records: &[StepRecord], path: &Path) -> Result<()> {
+    register_font();
+    let err = plot_error(path);
+    // Log scale: keep values positive.
+    fn positive(v: f32) -> f64 {
+        f64::from(v).max(1e-4)
+    }
+    type Series = (&'static str, RGBColor, fn(&StepRecord) -> f64);
+    let series: [Series; 3] = [
+        ("total", BLACK, |r| positive(r.loss)),
+        ("action (flow matching)", BLUE, |r| positive(r.action_loss)),
+        ("intention (CE)", RED, |r| positive(r.intent_loss)),
+    ];
+    let (lo, hi) = records.iter().fold((f64::MAX, f64::MIN), |(lo, hi), r| {
+        let vals = [
+            positive(r.loss),
+            positive(r.action_loss),
+            positive(r.intent_loss),
+        ];
+        (
+            vals.iter().copied().fold(lo, f64::min),
+            vals.iter().copied().fold(hi, f64::max),
+        )
+    });
+    let last = records.last().map_or(1, |r| r.step + 1);
+    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("training losses", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0..last, (lo * 0.8..hi * 1.25).log_scale())
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("step")
+        .y_desc("loss (log scale)")
+        .y_labels(8)
+        .y_label_formatter(&|v| format!("{v:.3}"))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    // Smooth over a window so the trend is readable; the JSONL keeps every step.
+    let window = (records.len() / 100).max(1);
+    for (name, colour, value) in &series {
+        let points: Vec<(usize, f64)> = records
+            .chunks(window)
+            .map(|c| {
+                let mean = c.iter().map(*value).sum::<f64>() / c.len() as f64;
+                (c[c.len() / 2].step, mean)
+            })
+            .collect();
+        let colour = *colour;
+        chart
+            .draw_series(LineSeries::new(points, colour.stroke_width(2)))
+            .map_err(|e| err(e.to_string()))?
+            .label(*name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+    }
+    if let Some(first_post) = records
+        .iter()
+        .find(|r| r.phase == Phase::Posttrain)
+        .filter(|r| r.step > 0)
+    {
+        let x = first_post.step;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(x, lo * 0.8), (x, hi * 1.25)],
+                RGBColor(0, 150, 0).stroke_width(2),
+            )))
+            .map_err(|e| err(e.to_string()))?
+            .label("post-training starts")
+            .legend(|(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 20, y)],
+                    RGBColor(0, 150, 0).stroke_width(2),
+                )
+            });
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+/// One bar of a grouped bar chart: a rate with its 95% interval.
+#[derive(Clone, Debug)]
+pub struct RateBar {
+    pub rate: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// Grouped bars: one group per row (variant), one bar per column (split), with
+/// interval whiskers.
+pub fn grouped_rates(
+    title: &str,
+    rows: &[(String, Vec<RateBar>)],
+    columns: &[&str],
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let err = plot_error(path);
+    let colours = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
+    let groups = rows.len().max(1);
+    let root = BitMapBackend::new(path, (160 * groups as u32 + 200, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(70)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..groups as f64, 0.0..1.05)
+        .map_err(|e| err(e.to_string()))?;
+    let labels: Vec<String> = rows.iter().map(|(n, _)| n.clone()).collect();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(groups * 2 + 1)
+        .x_label_formatter(&|x| {
+            let i = x.floor() as usize;
+            if (x - i as f64 - 0.5).abs() < 1e-6 && i < labels.len() {
+                labels[i].clone()
+            } else {
+                String::new()
+            }
+        })
+        .y_desc("success rate")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    let width = 0.8 / columns.len().max(1) as f64;
+    for (c, column) in columns.iter().enumerate() {
+        let colour = colours[c % colours.len()];
+        let bars = rows.iter().enumerate().filter_map(|(g, (_, bars))| {
+            bars.get(c).map(|b| {
+                let x0 = g as f64 + 0.1 + c as f64 * width;
+                Rectangle::new([(x0, 0.0), (x0 + width * 0.9, b.rate)], colour.filled())
+            })
+        });
+        chart
+            .draw_series(bars)
+            .map_err(|e| err(e.to_string()))?
+            .label(*column)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
+        let whiskers = rows.iter().enumerate().filter_map(|(g, (_, bars))| {
+            bars.get(c).map(|b| {
+                let x = g as f64 + 0.1 + c as f64 * width + width * 0.45;
+                PathElement::new(vec![(x, b.low), (x, b.high)], BLACK.stroke_width(1))
+            })
+        });
+        chart
+            .draw_series(whiskers)
+            .map_err(|e| err(e.to_string()))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}

@@ -1,0 +1,120 @@
+//! What every run derives from its config before training or evaluating: the robot
+//! embodiment GazeWorld drives, the input builder, the model sizes and settings, and the
+//! generated world with its normalisation statistics.
+
+use std::sync::Arc;
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::prelude::*;
+use indicatif::{ProgressBar, ProgressStyle};
+use vlia_backbones::tokenizer::WordTokenizer;
+use vlia_core::config::ExperimentConfig;
+use vlia_core::normalization::DatasetStats;
+use vlia_core::{Embodiment, Registry};
+use vlia_heads::model_config::{vlia_config, vlia_settings};
+use vlia_heads::model_inputs::InputBuilder;
+use vlia_heads::vlia::{Vlia, VliaConfig, VliaSettings};
+use vlia_sim::world::GazeWorld;
+
+use crate::error::{ExperimentError, Result};
+
+/// The embodiments GazeWorld's data uses.
+const HUMAN: &str = vlia_embodiments::human_hands::NAME;
+const ROBOT: &str = vlia_embodiments::aloha::NAME;
+
+/// A run's derived pieces.
+#[derive(Debug, Clone)]
+pub struct RunSetup {
+    pub config: ExperimentConfig,
+    /// The ALOHA with the layout the config asks for (zero padding or aligned).
+    pub robot: Arc<dyn Embodiment>,
+    pub builder: InputBuilder,
+    pub model_config: VliaConfig,
+    pub settings: VliaSettings,
+}
+
+impl RunSetup {
+    pub fn new(config: &ExperimentConfig, registry: &Registry) -> Result<Self> {
+        for name in [HUMAN, ROBOT] {
+            if !config.embodiments.iter().any(|e| e.name == name) {
+                return Err(ExperimentError::Invalid(format!(
+                    "GazeWorld trains on `{HUMAN}` and `{ROBOT}` data: add `[[embodiments]] name = \"{name}\"` to the config"
+                )));
+            }
+        }
+        let builder = InputBuilder::new(
+            &config.model,
+            &config.embodiments,
+            registry,
+            Arc::new(WordTokenizer::new(&vlia_sim::language::vocabulary())),
+        )?;
+        let robot = builder.embodiments[builder.embodiment_index(ROBOT)?].clone();
+        let model_config = vlia_config(
+            &config.model,
+            builder.head.as_ref(),
+            builder.tokenizer.vocab_size(),
+            config.embodiments.len(),
+            config.world.image_size as usize,
+        )?;
+        Ok(RunSetup {
+            config: config.clone(),
+            robot,
+            builder,
+            model_config,
+            settings: vlia_settings(&config.model),
+        })
+    }
+
+    /// A freshly initialised model; Burn's initialiser is seeded with the run seed so that
+    /// two runs of one config start from the same weights.
+    pub fn init_model(&self, device: &Device) -> Result<Vlia> {
+        // The device's generator is shared by the process: hold a lock from seeding to the
+        // end of initialisation so that concurrent runs (tests, threads) cannot interleave.
+        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _guard = INIT.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        device.seed(self.config.run.seed);
+        let model = self
+            .model_config
+            .init(device)
+            .map_err(|e| ExperimentError::Invalid(format!("cannot build the model: {e}")))?;
+        // Burn initialises parameters lazily, on first use; draw them now, under the lock.
+        model.visit(&mut TouchParams);
+        Ok(model)
+    }
+
+    /// Generates the config's GazeWorld demonstrations, with a progress bar.
+    pub fn generate_world(&self) -> Result<GazeWorld> {
+        let world = &self.config.world;
+        let total = world.human_on_task_clips + world.human_wild_clips + world.robot_demos;
+        let bar = progress_bar(total as u64, "generating GazeWorld demos")?;
+        let generated = GazeWorld::generate(world, |done, _| bar.set_position(done as u64));
+        bar.finish_and_clear();
+        Ok(generated?)
+    }
+
+    /// Normalisation statistics of every source the run trains on (every 4th frame).
+    pub fn norm_stats(&self, world: &mut GazeWorld) -> Result<DatasetStats> {
+        Ok(world.norm_stats(self.robot.as_ref(), self.config.model.horizon, 4, true)?)
+    }
+}
+
+/// Reads every parameter once, which makes Burn run its lazy initialisers.
+struct TouchParams;
+
+impl ModuleVisitor for TouchParams {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let _ = param.val();
+    }
+}
+
+/// A progress bar in the project's style (hidden when stderr is not a terminal).
+pub fn progress_bar(len: u64, what: &str) -> Result<ProgressBar> {
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{what} {{bar:30}} {{pos}}/{{len}} {{msg}} [{{elapsed_precise}} < {{eta_precise}}]"
+        ))
+        .map_err(|e| ExperimentError::Invalid(e.to_string()))?,
+    );
+    Ok(bar)
+}

@@ -1,0 +1,135 @@
+//! Training batches from GazeWorld: which demonstrations a phase draws from, the
+//! human:robot mixture of post-training, synchronised augmentation and normalisation.
+
+use std::sync::Arc;
+
+use rand::{Rng, RngExt};
+use vlia_core::augment::{AugmentConfig, Augmentation};
+use vlia_core::mixture::MixtureSampler;
+use vlia_core::normalization::{DatasetStats, NormMode};
+use vlia_core::{Batch, Embodiment, Sample};
+use vlia_sim::world::{GazeWorld, Source};
+
+use crate::error::{ExperimentError, Result};
+use crate::training::Phase;
+
+/// Every (demonstration, frame) of one source.
+fn frames_of(world: &GazeWorld, source: Source) -> Vec<(usize, usize)> {
+    world
+        .frames(source)
+        .into_iter()
+        .enumerate()
+        .flat_map(|(index, n)| (0..n).map(move |t| (index, t)))
+        .collect()
+}
+
+/// Draws normalised, augmented training batches.
+#[derive(Debug)]
+pub struct TrainingData {
+    pub world: GazeWorld,
+    pub stats: DatasetStats,
+    robot: Arc<dyn Embodiment>,
+    horizon: usize,
+    normalization: NormMode,
+    augment: Option<AugmentConfig>,
+    wild: Vec<(usize, usize)>,
+    on_task: Vec<(usize, usize)>,
+    robot_frames: Vec<(usize, usize)>,
+    posttrain_mixture: Option<MixtureSampler>,
+}
+
+impl TrainingData {
+    /// `human_fraction` is post-training's share of on-task human samples.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        world: GazeWorld,
+        stats: DatasetStats,
+        robot: Arc<dyn Embodiment>,
+        horizon: usize,
+        normalization: NormMode,
+        augment: Option<AugmentConfig>,
+        human_fraction: f64,
+        needs_posttrain: bool,
+    ) -> Result<Self> {
+        let wild = frames_of(&world, Source::HumanWild);
+        let on_task = frames_of(&world, Source::HumanOnTask);
+        let robot_frames = frames_of(&world, Source::Robot);
+        let posttrain_mixture = if needs_posttrain {
+            Some(
+                MixtureSampler::new(&[
+                    (human_fraction, on_task.len()),
+                    (1.0 - human_fraction, robot_frames.len()),
+                ])
+                .map_err(|e| {
+                    ExperimentError::Invalid(format!(
+                        "post-training mixes {} on-task human and {} robot frames at data.human_fraction = {human_fraction}: {e}",
+                        on_task.len(),
+                        robot_frames.len()
+                    ))
+                })?,
+            )
+        } else {
+            None
+        };
+        Ok(TrainingData {
+            world,
+            stats,
+            robot,
+            horizon,
+            normalization,
+            augment,
+            wild,
+            on_task,
+            robot_frames,
+            posttrain_mixture,
+        })
+    }
+
+    /// One batch of `phase`, every draw from `rng`.
+    pub fn batch<R: Rng>(&mut self, phase: Phase, size: usize, rng: &mut R) -> Result<Batch> {
+        let mut samples = Vec::with_capacity(size);
+        for _ in 0..size {
+            let (source, (index, t)) = match phase {
+                Phase::Pretrain => {
+                    if self.wild.is_empty() {
+                        return Err(ExperimentError::Invalid(
+                            "pre-training needs in-the-wild human clips: set world.human_wild_clips above 0".into(),
+                        ));
+                    }
+                    (
+                        Source::HumanWild,
+                        self.wild[rng.random_range(0..self.wild.len())],
+                    )
+                }
+                Phase::Posttrain => {
+                    let mixture = self.posttrain_mixture.as_ref().ok_or_else(|| {
+                        ExperimentError::Invalid("this run has no post-training data".into())
+                    })?;
+                    match mixture.draw(rng) {
+                        (0, i) => (Source::HumanOnTask, self.on_task[i]),
+                        (_, i) => (Source::Robot, self.robot_frames[i]),
+                    }
+                }
+            };
+            let mut sample =
+                self.world
+                    .sample(source, index, t, self.horizon, self.robot.as_ref())?;
+            if let Some(config) = &self.augment {
+                let augmentation = Augmentation::sample(config, sample.image.size(), rng);
+                let (image, gaze) = augmentation.apply(&sample.image, sample.gaze);
+                sample.image = image;
+                sample.gaze = gaze;
+            }
+            self.stats
+                .normalize_sample(self.normalization, &mut sample)?;
+            samples.push(sample);
+        }
+        Ok(Batch::collate(&samples)?)
+    }
+}
+
+/// A sample with its state and actions normalised (evaluation's held-out data).
+pub fn normalised(mut sample: Sample, stats: &DatasetStats, mode: NormMode) -> Result<Sample> {
+    stats.normalize_sample(mode, &mut sample)?;
+    Ok(sample)
+}

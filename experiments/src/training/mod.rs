@@ -1,0 +1,12 @@
+//! `vlia train`: phases, batches, checkpoints, the EMA, metrics and the training loop.
+
+pub mod batches;
+pub mod checkpoint;
+pub mod ema;
+pub mod metrics_log;
+pub mod phase;
+pub mod step_rng;
+pub mod trainer;
+
+pub use phase::Phase;
+pub use trainer::{TrainOptions, TrainOutcome, train};

@@ -1,0 +1,311 @@
+//! The training loop of `vlia train`: phases with fresh AdamW each, the frozen-backbone
+//! warm-up, global-norm clipping, warm-up + cosine learning rates, the optional EMA,
+//! periodic atomic checkpoints, exact resume, a progress bar, JSONL metrics and a
+//! loss-curve PNG.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use vlia_core::config::ExperimentConfig;
+use vlia_core::grad_clip::clip_global_norm;
+use vlia_core::lr_schedule::warmup_cosine;
+use vlia_core::normalization::DatasetStats;
+use vlia_heads::vlia::Vlia;
+
+use crate::error::{ExperimentError, Result};
+use crate::run_setup::{RunSetup, progress_bar};
+use crate::training::batches::TrainingData;
+use crate::training::checkpoint::{self, CheckpointMeta};
+use crate::training::metrics_log::{MetricsLog, StepRecord};
+use crate::training::phase::{phase_of, total_steps};
+use crate::training::step_rng::step_rng;
+use crate::training::ema;
+
+/// How to run a training.
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    /// The run's folder: `checkpoints/`, `metrics.jsonl`, `loss_curve.png`.
+    pub out_dir: PathBuf,
+    /// Continue from the latest checkpoint in `out_dir/checkpoints`.
+    pub resume: bool,
+    /// Stop (with a checkpoint) once this many steps are done, as an interruption would.
+    pub stop_after: Option<usize>,
+    /// The compute device (training runs on its autodiff twin).
+    pub device: Device,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+/// What a training produced.
+#[derive(Debug)]
+pub struct TrainOutcome {
+    /// The trained weights (inference copy).
+    pub model: Vlia,
+    pub ema: Option<Vlia>,
+    pub stats: DatasetStats,
+    /// The last checkpoint written.
+    pub checkpoint: PathBuf,
+    /// Steps completed in total (including those before a resume).
+    pub steps_done: usize,
+    /// Wall time of this call's training steps, seconds.
+    pub train_seconds: f64,
+}
+
+/// The config a checkpoint must match to be resumed: everything except `[eval]`, which
+/// changes nothing about training.
+pub fn training_part(config: &ExperimentConfig) -> ExperimentConfig {
+    let mut c = config.clone();
+    c.eval = Default::default();
+    c
+}
+
+/// Freezes or unfreezes the vision tower, the language model and the intention head.
+fn set_backbone_frozen(mut model: Vlia, frozen: bool) -> Vlia {
+    if frozen {
+        model.vlm = model.vlm.freeze();
+        model.intention_start = model.intention_start.freeze();
+        model.intention_embed = model.intention_embed.freeze();
+        model.intention_classifier = model.intention_classifier.freeze();
+    } else {
+        model.vlm = model.vlm.unfreeze();
+        model.intention_start = model.intention_start.unfreeze();
+        model.intention_embed = model.intention_embed.unfreeze();
+        model.intention_classifier = model.intention_classifier.unfreeze();
+    }
+    model
+}
+
+fn new_optimizer(config: &ExperimentConfig) -> ModuleOptimizer {
+    // openpi's and the authors' AdamW: b2 = 0.95, eps = 1e-8.
+    AdamWConfig::new()
+        .with_beta_1(0.9)
+        .with_beta_2(0.95)
+        .with_epsilon(1e-8)
+        .with_weight_decay(config.train.weight_decay as f32)
+        .init()
+}
+
+/// Where a run starts: its model, EMA, optimiser state, statistics and step.
+struct Start {
+    model: Vlia,
+    ema: Option<Vlia>,
+    optimizer: Option<burn::optim::OptimizerRecord>,
+    stats: Option<DatasetStats>,
+    step: usize,
+}
+
+fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Result<Start> {
+    let config = &setup.config;
+    let device = options.device.clone().autodiff();
+    let fresh = setup.init_model(&device)?;
+    let latest = checkpoint::latest(dir)?;
+    match (latest, options.resume) {
+        (Some(path), false) => Err(ExperimentError::file(
+            &path,
+            "the run folder already has checkpoints: pass --resume to continue it, or change run.name / run.output_dir",
+        )),
+        (None, true) => Err(ExperimentError::file(
+            dir,
+            "--resume: no checkpoint to resume from (step_*.safetensors)",
+        )),
+        (Some(path), true) => {
+            let meta = checkpoint::read_meta(&path)?;
+            if training_part(&meta.config) != training_part(config) {
+                return Err(ExperimentError::file(
+                    &path,
+                    "this checkpoint was written with a different config (sections other than [eval] differ): resume with the config it was trained with",
+                ));
+            }
+            let loaded = checkpoint::load(&path, fresh)?;
+            Ok(Start {
+                model: loaded.model,
+                ema: loaded.ema.map(|e| e.valid()),
+                optimizer: loaded.optimizer,
+                stats: Some(loaded.meta.stats),
+                step: loaded.meta.step,
+            })
+        }
+        (None, false) => {
+            let model = match &config.train.init_from {
+                Some(init) => checkpoint::load(init, fresh)?.model,
+                None => fresh,
+            };
+            Ok(Start {
+                ema: config.train.ema_decay.map(|_| model.valid()),
+                model,
+                optimizer: None,
+                stats: None,
+                step: 0,
+            })
+        }
+    }
+}
+
+/// Trains `setup`'s config; see [`TrainOptions`].
+pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
+    let config = &setup.config;
+    let train = &config.train;
+    let total = total_steps(train);
+    let dir = options.out_dir.join("checkpoints");
+    let start = starting_point(setup, options, &dir)?;
+    let mut world = setup.generate_world()?;
+    let stats = match start.stats {
+        Some(s) => s,
+        None => setup.norm_stats(&mut world)?,
+    };
+    std::fs::create_dir_all(&options.out_dir)
+        .map_err(|e| ExperimentError::file(&options.out_dir, e))?;
+    let config_text =
+        toml::to_string_pretty(config).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    vlia_core::io::atomic_write(&options.out_dir.join("config.toml"), config_text.as_bytes())?;
+    stats.save(&options.out_dir.join("norm_stats.json"))?;
+    let mut data = TrainingData::new(
+        world,
+        stats.clone(),
+        setup.robot.clone(),
+        config.model.horizon,
+        config.data.normalization,
+        config.data.augment,
+        config.data.human_fraction,
+        train.steps > 0,
+    )?;
+    let metrics_path = options.out_dir.join("metrics.jsonl");
+    let mut log = MetricsLog::open(&metrics_path, start.step)?;
+
+    let mut model = start.model;
+    let mut ema = start.ema;
+    let mut optimizer = new_optimizer(config);
+    if let Some(record) = start.optimizer {
+        optimizer = optimizer.load_record(record);
+    }
+    let mut frozen = false;
+    let mut step = start.step;
+    let end = options.stop_after.map_or(total, |s| s.min(total));
+    let bar = progress_bar(total as u64, "training")?;
+    if !options.progress {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar.set_position(step as u64);
+    let mut last_checkpoint = checkpoint::latest(&dir)?;
+    let started = Instant::now();
+    let device = options.device.clone().autodiff();
+    while step < end {
+        let at = phase_of(train, step).expect("step < total");
+        if at.local == 0 {
+            // Each phase starts with a fresh optimiser, as separate trainings would.
+            optimizer = new_optimizer(config);
+        }
+        let want_frozen = step < train.frozen_backbone_steps;
+        if want_frozen != frozen {
+            model = set_backbone_frozen(model, want_frozen);
+            frozen = want_frozen;
+        }
+        let step_started = Instant::now();
+        let mut rng = step_rng(config.run.seed, step);
+        let batch = data.batch(at.phase, train.batch_size, &mut rng)?;
+        let inputs = setup.builder.inputs(&batch, &device)?;
+        let targets = setup.builder.targets(&batch, &device)?;
+        let loss = model.loss(&inputs, &targets, &setup.settings, &mut rng);
+        let values = [
+            loss.total.clone().into_scalar::<f32>(),
+            loss.action.clone().into_scalar::<f32>(),
+            loss.intent.clone().into_scalar::<f32>(),
+        ];
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(ExperimentError::Invalid(format!(
+                "step {step}: the loss is not finite ({values:?}); lower train.learning_rate or train.grad_clip_norm (the last checkpoint is kept)"
+            )));
+        }
+        let mut grads = GradientsParams::from_grads(loss.total.backward(), &model);
+        let grad_norm = clip_global_norm(&model, &mut grads, train.grad_clip_norm);
+        let lr = warmup_cosine(
+            at.local,
+            train.warmup_steps,
+            at.length,
+            train.learning_rate,
+            train.min_learning_rate,
+        );
+        model = optimizer.step(lr, model, grads);
+        if let (Some(decay), Some(e)) = (train.ema_decay, ema.take()) {
+            ema = Some(ema::update(e, &model, decay));
+        }
+        let seconds = step_started.elapsed().as_secs_f64();
+        let record = StepRecord {
+            step,
+            phase: at.phase,
+            loss: values[0],
+            action_loss: values[1],
+            intent_loss: values[2],
+            learning_rate: lr,
+            grad_norm,
+            frozen_backbone: frozen,
+            samples_per_s: train.batch_size as f64 / seconds.max(1e-9),
+        };
+        log.append(&record)?;
+        bar.set_message(format!(
+            "{} loss {:.3} (action {:.3}, intent {:.3}) lr {lr:.1e} {:.0} samples/s",
+            at.phase.name(),
+            values[0],
+            values[1],
+            values[2],
+            record.samples_per_s
+        ));
+        bar.inc(1);
+        step += 1;
+        let phase_end = at.local + 1 == at.length;
+        if phase_end || step % train.checkpoint_every == 0 || step == end {
+            log.sync()?;
+            let path = checkpoint::path_for(&dir, step);
+            let meta = CheckpointMeta {
+                step,
+                phase: phase_of(train, step).map(|p| p.phase),
+                seed: config.run.seed,
+                config: config.clone(),
+                stats: stats.clone(),
+            };
+            // At a phase end the next step starts a fresh optimiser: no state to keep.
+            let optim = (!phase_end).then_some(&optimizer);
+            checkpoint::save(&path, &meta, &model, ema.as_ref(), optim)?;
+            prune(&dir, last_checkpoint.as_deref(), train)?;
+            last_checkpoint = Some(path);
+        }
+    }
+    bar.finish_and_clear();
+    let train_seconds = started.elapsed().as_secs_f64();
+    let records = crate::training::metrics_log::read(&metrics_path)?;
+    if !records.is_empty() {
+        crate::figures::loss_curve(&records, &options.out_dir.join("loss_curve.png"))?;
+    }
+    let checkpoint = last_checkpoint.ok_or_else(|| {
+        ExperimentError::Invalid("training ran no step and found no checkpoint".into())
+    })?;
+    Ok(TrainOutcome {
+        model: model.valid(),
+        ema,
+        stats,
+        checkpoint,
+        steps_done: step,
+        train_seconds,
+    })
+}
+
+/// Removes the previous periodic checkpoint once a newer one is safely written; the
+/// checkpoint at the end of pre-training is kept (post-training variants start from it).
+fn prune(
+    dir: &Path,
+    previous: Option<&Path>,
+    train: &vlia_core::config::TrainConfig,
+) -> Result<()> {
+    let Some(previous) = previous else {
+        return Ok(());
+    };
+    let keep =
+        train.pretrain_steps > 0 && previous == checkpoint::path_for(dir, train.pretrain_steps);
+    if !keep {
+        std::fs::remove_file(previous).map_err(|e| ExperimentError::file(previous, e))?;
+    }
+    Ok(())
+}

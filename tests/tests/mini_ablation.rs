@@ -1,0 +1,148 @@
+//! A miniature of the shipped ablation, end to end through the same code path as
+//! `vlia ablate`: the shipped variants of experiments/configs/ablation.toml under a tiny
+//! preset (a few steps, a few trials), then checks that every row and column of the
+//! results is filled from real closed-loop trials, that phases were shared as planned,
+//! and that a second run reuses every training and reproduces the table.
+
+use std::path::Path;
+
+use burn::prelude::Device;
+use experiments::ablation::{AblationOptions, run};
+
+const MINI_PRESET: &str = r#"
+[presets.mini]
+model.horizon = 8
+train.pretrain_steps = 3
+train.steps = 3
+train.batch_size = 4
+train.warmup_steps = 1
+train.frozen_backbone_steps = 1
+train.checkpoint_every = 100
+eval.trials_id = 2
+eval.trials_ood = 1
+eval.held_out_clips = 1
+eval.counterfactual_scenes = 2
+world.image_size = 32
+world.human_on_task_clips = 2
+world.human_wild_clips = 2
+world.robot_demos = 2
+world.execute_steps = 8
+"#;
+
+fn options(config: &Path, out: &Path) -> AblationOptions {
+    AblationOptions {
+        config_path: config.to_path_buf(),
+        preset: Some("mini".into()),
+        output_dir: Some(out.to_path_buf()),
+        device: Device::flex(),
+        progress: false,
+    }
+}
+
+#[test]
+fn the_shipped_ablation_runs_in_miniature() {
+    let shipped =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/configs/ablation.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("ablation.toml");
+    let text = std::fs::read_to_string(&shipped).unwrap() + MINI_PRESET;
+    std::fs::write(&config, text).unwrap();
+    let registry = vlia_embodiments::builtin_registry();
+
+    let outcome = run(&options(&config, dir.path()), &registry).unwrap();
+    let names: Vec<&str> = outcome.rows.iter().map(|r| r.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "ours",
+            "ours w/o CoT",
+            "ours (robot only)",
+            "ours (robot + human finetune)",
+            "ours (robot + human pretrain)",
+            "pi0-like (no intention)",
+            "ours (aligned layout)"
+        ]
+    );
+    for row in &outcome.rows {
+        let splits: Vec<(&str, usize)> = row
+            .report
+            .closed_loop
+            .iter()
+            .map(|s| (s.split.as_str(), s.success.trials))
+            .collect();
+        assert_eq!(
+            splits,
+            [
+                ("id", 2),
+                ("ood_position", 1),
+                ("ood_object", 1),
+                ("ood_scene", 1)
+            ],
+            "{}",
+            row.name
+        );
+        let predicts_intention = row.config.model.cot;
+        assert_eq!(
+            row.report.intention_transfer.is_some(),
+            predicts_intention,
+            "{}",
+            row.name
+        );
+        assert_eq!(
+            row.report.counterfactual.is_some(),
+            predicts_intention,
+            "{}",
+            row.name
+        );
+        assert!(row.report.offline.frames > 0 && row.report.offline.wrist_error_cm.is_finite());
+        assert!(
+            row.figure_dir.join("predictions.png").exists(),
+            "{}",
+            row.name
+        );
+    }
+
+    let results: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&outcome.results_json).unwrap()).unwrap();
+    let trainings = results["trainings"].as_array().unwrap();
+    // Two pre-trainings (with and without an intention head; the aligned layout shares
+    // ours') and six post-trainings (ours and w/o CoT are one trained model).
+    let pretrainings = trainings
+        .iter()
+        .filter(|t| t["dir"].as_str().unwrap().contains("pretrain-"))
+        .count();
+    assert_eq!((pretrainings, trainings.len()), (2, 8));
+    let ours = &outcome.rows[0];
+    assert_eq!(ours.checkpoint, outcome.rows[1].checkpoint);
+
+    let table = std::fs::read_to_string(&outcome.results_md).unwrap();
+    for name in names {
+        let line = table
+            .lines()
+            .find(|l| l.starts_with(&format!("| {name} |")))
+            .unwrap_or_else(|| panic!("no row for {name} in\n{table}"));
+        // Four split cells of the form `s/n (..%, ..-..%)`.
+        assert_eq!(
+            line.matches("%, ").count(),
+            4 + usize::from(line.contains("chance")),
+            "{line}"
+        );
+    }
+    assert!(outcome.root.join("figures/success_rates.png").exists());
+
+    // Again: every training is reused and the seeded trials give the same table.
+    let again = run(&options(&config, dir.path()), &registry).unwrap();
+    let reused: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&again.results_json).unwrap()).unwrap();
+    assert!(
+        reused["trainings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|t| t["seconds"].is_null())
+    );
+    for (a, b) in outcome.rows.iter().zip(&again.rows) {
+        assert_eq!(a.report.closed_loop, b.report.closed_loop, "{}", a.name);
+        assert_eq!(a.report.offline, b.report.offline, "{}", a.name);
+    }
+}

@@ -1,0 +1,154 @@
+//! Resuming a training continues it exactly: a run interrupted twice (once inside
+//! pre-training, with optimiser state in the checkpoint, once inside post-training) and
+//! resumed ends with the same metrics and bit-identical weights, EMA included, as an
+//! uninterrupted run of the same config on the same device.
+
+use std::path::Path;
+
+use burn::prelude::Device;
+use experiments::run_setup::RunSetup;
+use experiments::training::{TrainOptions, train};
+use vlia_core::ExperimentConfig;
+use vlia_core::config_load::parse_config;
+
+const CONFIG: &str = r#"
+[run]
+name = "resume"
+seed = 3
+
+[model]
+preset = "tiny"
+horizon = 8
+intention_dropout = 0.2
+
+[data.augment]
+crop_scale = [0.9, 1.0]
+max_rotation_deg = 5.0
+brightness = [0.8, 1.2]
+contrast = [0.8, 1.2]
+saturation = [0.8, 1.2]
+
+[train]
+pretrain_steps = 6
+steps = 6
+batch_size = 4
+learning_rate = 1e-3
+min_learning_rate = 1e-4
+warmup_steps = 2
+frozen_backbone_steps = 2
+ema_decay = 0.9
+checkpoint_every = 4
+
+[world]
+image_size = 32
+human_on_task_clips = 2
+human_wild_clips = 3
+robot_demos = 2
+execute_steps = 8
+"#;
+
+fn options(dir: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions {
+    TrainOptions {
+        out_dir: dir.to_path_buf(),
+        resume,
+        stop_after,
+        device: Device::flex(),
+        progress: false,
+    }
+}
+
+/// Metrics lines without the wall-clock throughput.
+fn metrics(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("samples_per_s");
+            v
+        })
+        .collect()
+}
+
+/// Every model and EMA tensor of a checkpoint, by name.
+fn weights(path: &Path) -> Vec<(String, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap();
+    let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let mut out: Vec<(String, Vec<u8>)> = file
+        .tensors()
+        .into_iter()
+        .filter(|(name, _)| name.starts_with("model.") || name.starts_with("ema."))
+        .map(|(name, view)| (name, view.data().to_vec()))
+        .collect();
+    out.sort();
+    out
+}
+
+#[test]
+fn an_interrupted_and_resumed_run_equals_an_uninterrupted_one() {
+    let registry = vlia_embodiments::builtin_registry();
+    let config: ExperimentConfig = parse_config(CONFIG, "resume test", &registry).unwrap();
+    let setup = RunSetup::new(&config, &registry).unwrap();
+    let root = tempfile::tempdir().unwrap();
+    let (whole, pieces) = (root.path().join("whole"), root.path().join("pieces"));
+
+    let uninterrupted = train(&setup, &options(&whole, false, None)).unwrap();
+    assert_eq!(uninterrupted.steps_done, 12);
+
+    let first = train(&setup, &options(&pieces, false, Some(5))).unwrap();
+    assert_eq!(first.steps_done, 5);
+    // Starting again without --resume must refuse rather than overwrite the run.
+    assert!(train(&setup, &options(&pieces, false, None)).is_err());
+    let second = train(&setup, &options(&pieces, true, Some(9))).unwrap();
+    assert_eq!(second.steps_done, 9);
+    let resumed = train(&setup, &options(&pieces, true, None)).unwrap();
+    assert_eq!(resumed.steps_done, 12);
+
+    let (a, b) = (metrics(&whole), metrics(&pieces));
+    assert_eq!(a.len(), 12);
+    assert_eq!(a, b, "metrics of the resumed run differ");
+    let (wa, wb) = (
+        weights(&uninterrupted.checkpoint),
+        weights(&resumed.checkpoint),
+    );
+    assert!(
+        wa.iter().any(|(n, _)| n.starts_with("ema.")),
+        "the EMA is checkpointed"
+    );
+    assert_eq!(wa.len(), wb.len());
+    for ((na, da), (nb, db)) in wa.iter().zip(&wb) {
+        assert_eq!(na, nb);
+        assert!(da == db, "tensor {na} differs after resuming");
+    }
+    // The weights moved at all (the comparison above is not between two initialisations).
+    let fresh = tempfile::tempdir().unwrap();
+    let one_step = train(&setup, &options(fresh.path(), false, Some(1))).unwrap();
+    assert_ne!(weights(&one_step.checkpoint), wa);
+    // Only the latest checkpoint and the end of pre-training are kept.
+    let mut kept: Vec<String> = std::fs::read_dir(pieces.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    kept.sort();
+    assert_eq!(
+        kept,
+        ["step_0000006.safetensors", "step_0000012.safetensors"]
+    );
+    assert!(whole.join("loss_curve.png").exists());
+}
+
+#[test]
+fn resuming_with_another_config_is_refused() {
+    let registry = vlia_embodiments::builtin_registry();
+    let config: ExperimentConfig = parse_config(CONFIG, "resume test", &registry).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let setup = RunSetup::new(&config, &registry).unwrap();
+    train(&setup, &options(dir.path(), false, Some(2))).unwrap();
+    let mut changed = config.clone();
+    changed.train.learning_rate = 5e-4;
+    let other = RunSetup::new(&changed, &registry).unwrap();
+    let error = train(&other, &options(dir.path(), true, None))
+        .unwrap_err()
+        .to_string();
+    assert!(error.contains("different config"), "{error}");
+}

@@ -49,7 +49,9 @@ fn main() {
     };
     let mut world = GazeWorld::generate(&world_config, |_, _| {}).expect("world");
     let robot = Aloha::new(LayoutKind::ZeroPad);
-    let stats = world.norm_stats(&robot, horizon, 4, true).expect("stats");
+    let stats = world
+        .norm_stats(&robot, horizon, 4, true, &|_| {})
+        .expect("stats");
 
     let mut model_config = ModelConfig {
         preset: ModelPreset::Tiny,

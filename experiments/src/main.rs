@@ -99,6 +99,9 @@ enum Command {
         output_dir: Option<PathBuf>,
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
+        /// Trainings / evaluations at once (default: the number of CPU cores; each uses one).
+        #[arg(long)]
+        jobs: Option<usize>,
     },
     /// Generate the GazeWorld demonstrations of a config's `[world]` section.
     Gen {
@@ -147,7 +150,8 @@ fn main() -> ExitCode {
             preset,
             output_dir,
             device,
-        } => commands::ablate::run(&registry, &config, preset, output_dir, device),
+            jobs,
+        } => commands::ablate::run(&registry, &config, preset, output_dir, device, jobs),
         Command::Gen {
             config,
             preview,

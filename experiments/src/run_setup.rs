@@ -2,15 +2,17 @@
 //! embodiment GazeWorld drives, the input builder, the model sizes and settings, and the
 //! generated world with its normalisation statistics.
 
+use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use vlia_backbones::tokenizer::WordTokenizer;
 use vlia_core::config::ExperimentConfig;
+use vlia_core::delta_actions::to_delta;
 use vlia_core::normalization::DatasetStats;
-use vlia_core::{Embodiment, Registry};
+use vlia_core::{ActionMask, Embodiment, Registry};
 use vlia_heads::model_config::{vlia_config, vlia_settings};
 use vlia_heads::model_inputs::InputBuilder;
 use vlia_heads::vlia::{Vlia, VliaConfig, VliaSettings};
@@ -83,18 +85,50 @@ impl RunSetup {
     }
 
     /// Generates the config's GazeWorld demonstrations, with a progress bar.
-    pub fn generate_world(&self) -> Result<GazeWorld> {
+    pub fn generate_world(&self, progress: &ProgressOutput) -> Result<GazeWorld> {
         let world = &self.config.world;
         let total = world.human_on_task_clips + world.human_wild_clips + world.robot_demos;
-        let bar = progress_bar(total as u64, "generating GazeWorld demos")?;
+        let bar = progress.bar(
+            total as u64,
+            &format!("{}: generating GazeWorld demos", self.config.run.name),
+        )?;
         let generated = GazeWorld::generate(world, |done, _| bar.set_position(done as u64));
         bar.finish_and_clear();
         Ok(generated?)
     }
 
-    /// Normalisation statistics of every source the run trains on (every 4th frame).
+    /// Normalisation statistics of every source the run trains on (every 4th frame), of
+    /// the actions as training sees them (deltas when `data.delta_actions`).
     pub fn norm_stats(&self, world: &mut GazeWorld) -> Result<DatasetStats> {
-        Ok(world.norm_stats(self.robot.as_ref(), self.config.model.horizon, 4, true)?)
+        let masks = self.delta_masks();
+        Ok(world.norm_stats(
+            self.robot.as_ref(),
+            self.config.model.horizon,
+            4,
+            true,
+            &|sample| {
+                if let Some(mask) = masks.get(&sample.embodiment) {
+                    to_delta(sample, mask);
+                }
+            },
+        )?)
+    }
+
+    /// Each embodiment's delta-action dimensions (all empty when `data.delta_actions` is
+    /// off), by name.
+    pub fn delta_masks(&self) -> BTreeMap<String, ActionMask> {
+        self.builder
+            .embodiments
+            .iter()
+            .map(|e| {
+                let mask = if self.config.data.delta_actions {
+                    e.delta_mask()
+                } else {
+                    ActionMask::NONE
+                };
+                (e.name().to_string(), mask)
+            })
+            .collect()
     }
 }
 
@@ -107,14 +141,45 @@ impl ModuleVisitor for TouchParams {
     }
 }
 
-/// A progress bar in the project's style (hidden when stderr is not a terminal).
-pub fn progress_bar(len: u64, what: &str) -> Result<ProgressBar> {
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template(&format!(
-            "{what} {{bar:30}} {{pos}}/{{len}} {{msg}} [{{elapsed_precise}} < {{eta_precise}}]"
-        ))
-        .map_err(|e| ExperimentError::Invalid(e.to_string()))?,
-    );
-    Ok(bar)
+/// Where progress bars go. indicatif hides them by itself when stderr is not a terminal.
+#[derive(Clone, Debug, Default)]
+pub enum ProgressOutput {
+    #[default]
+    Hidden,
+    /// One bar at a time on stderr.
+    Terminal,
+    /// Several runs at once, one line each.
+    Shared(MultiProgress),
+}
+
+impl ProgressOutput {
+    /// A bar in the project's style.
+    pub fn bar(&self, len: u64, what: &str) -> Result<ProgressBar> {
+        let bar = ProgressBar::new(len);
+        bar.set_style(
+            ProgressStyle::with_template(&format!(
+                "{what} {{bar:30}} {{pos}}/{{len}} {{msg}} [{{elapsed_precise}} < {{eta_precise}}]"
+            ))
+            .map_err(|e| ExperimentError::Invalid(e.to_string()))?,
+        );
+        Ok(match self {
+            ProgressOutput::Hidden => {
+                bar.set_draw_target(ProgressDrawTarget::hidden());
+                bar
+            }
+            ProgressOutput::Terminal => bar,
+            ProgressOutput::Shared(multi) => multi.add(bar),
+        })
+    }
+
+    /// Prints a line above the bars (nothing when hidden).
+    pub fn say(&self, message: &str) {
+        match self {
+            ProgressOutput::Hidden => {}
+            ProgressOutput::Terminal => eprintln!("{message}"),
+            ProgressOutput::Shared(multi) => {
+                let _ = multi.println(message);
+            }
+        }
+    }
 }

@@ -195,3 +195,74 @@ fn hf_logits_reproduces_the_transformers_fixture() {
     assert!(!out.status.success());
     assert!(text(&out.stderr).contains("x:"), "{}", text(&out.stderr));
 }
+
+/// Runs `vlia` in `dir` (so relative `runs/` outputs land there).
+fn vlia_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vlia"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the vlia binary runs")
+}
+
+#[test]
+fn train_then_eval_the_smoke_config() {
+    let dir = std::env::temp_dir().join(format!("vlia-cli-train-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = workspace_root().join("experiments/configs/smoke.toml");
+    let config = config.to_str().unwrap();
+
+    let out = vlia_in(&dir, &["train", "--config", config, "--stop-after", "25"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let run = dir.join("runs/smoke");
+    assert!(run.join("checkpoints/step_0000025.safetensors").exists());
+    // Training again into the same folder without --resume refuses and loses nothing.
+    let out = vlia_in(&dir, &["train", "--config", config]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("--resume"),
+        "{}",
+        text(&out.stderr)
+    );
+    let out = vlia_in(&dir, &["train", "--config", config, "--resume"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let lines = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 40);
+    assert!(run.join("loss_curve.png").exists());
+
+    let checkpoint = run.join("checkpoints/step_0000040.safetensors");
+    let out = vlia_in(
+        &dir,
+        &[
+            "eval",
+            "--config",
+            config,
+            "--checkpoint",
+            checkpoint.to_str().unwrap(),
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let report = text(&out.stdout);
+    for needle in [
+        "gaze error",
+        "fingertip",
+        "| id |",
+        "| lighting |",
+        "Intention transfer",
+        "Counterfactual",
+    ] {
+        assert!(report.contains(needle), "no `{needle}` in\n{report}");
+    }
+    assert!(run.join("eval/eval.json").exists() && run.join("eval/predictions.png").exists());
+
+    // A file that is not a checkpoint is a clear error.
+    let out = vlia_in(&dir, &["eval", "--config", config, "--checkpoint", config]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("not a safetensors file"),
+        "{}",
+        text(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -8,6 +8,7 @@ use std::path::Path;
 
 use burn::prelude::Device;
 use experiments::ablation::{AblationOptions, run};
+use experiments::run_setup::ProgressOutput;
 
 const MINI_PRESET: &str = r#"
 [presets.mini]
@@ -35,7 +36,9 @@ fn options(config: &Path, out: &Path) -> AblationOptions {
         preset: Some("mini".into()),
         output_dir: Some(out.to_path_buf()),
         device: Device::flex(),
-        progress: false,
+        // Two at a time: exercises the worker threads (results must not depend on it).
+        jobs: 2,
+        progress: ProgressOutput::Hidden,
     }
 }
 

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use burn::prelude::Device;
-use experiments::run_setup::RunSetup;
+use experiments::run_setup::{ProgressOutput, RunSetup};
 use experiments::training::{TrainOptions, train};
 use vlia_core::ExperimentConfig;
 use vlia_core::config_load::parse_config;
@@ -53,7 +53,7 @@ fn options(dir: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions 
         resume,
         stop_after,
         device: Device::flex(),
-        progress: false,
+        progress: ProgressOutput::Hidden,
     }
 }
 

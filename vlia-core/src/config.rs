@@ -187,6 +187,10 @@ pub struct DataConfig {
     /// Synchronised image + gaze augmentation of training samples; absent = none.
     #[serde(default)]
     pub augment: Option<AugmentConfig>,
+    /// Learn actions relative to the current state on each embodiment's `delta_mask`
+    /// (the authors' convention); false = absolute actions.
+    #[serde(default = "default_true")]
+    pub delta_actions: bool,
 }
 
 impl Default for DataConfig {
@@ -197,6 +201,7 @@ impl Default for DataConfig {
             fps: default_fps(),
             gaze_filter: GazeFilterConfig::default(),
             augment: None,
+            delta_actions: true,
         }
     }
 }

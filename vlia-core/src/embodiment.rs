@@ -92,6 +92,13 @@ pub trait Embodiment: Send + Sync + std::fmt::Debug {
     /// Which unified dimensions carry real values.
     fn action_mask(&self) -> ActionMask;
 
+    /// Unified dimensions whose actions are learned relative to the current state
+    /// (positions and joint angles; not grippers or rotations) when `data.delta_actions`
+    /// is on, as the GazeVLA authors and openpi's ALOHA configs do. Default: none.
+    fn delta_mask(&self) -> ActionMask {
+        ActionMask::NONE
+    }
+
     /// Hand presence this body reports (robots always have both "hands").
     fn hand_mask(&self) -> HandMask {
         HandMask::BOTH

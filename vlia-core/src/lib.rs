@@ -23,6 +23,7 @@ pub mod batch;
 pub mod camera;
 pub mod config;
 pub mod config_load;
+pub mod delta_actions;
 pub mod device;
 pub mod embodiment;
 pub mod error;

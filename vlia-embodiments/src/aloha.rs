@@ -210,6 +210,28 @@ impl Embodiment for Aloha {
             LayoutKind::Aligned => ActionMask::from_ranges(&aligned_ranges()),
         }
     }
+
+    /// Zero padding: the 12 arm joints (not the grippers). Aligned: the pinch positions
+    /// and the two fingertip positions of each gripper (not the rotations).
+    fn delta_mask(&self) -> ActionMask {
+        match self.layout {
+            LayoutKind::ZeroPad => {
+                ActionMask::from_ranges(&[0..PER_ARM - 1, PER_ARM..2 * PER_ARM - 1])
+            }
+            LayoutKind::Aligned => ActionMask::from_ranges(
+                &Hand::BOTH
+                    .iter()
+                    .flat_map(|&h| {
+                        [
+                            wrist_position_range(h),
+                            fingertip_range(h, Fingertip::Thumb),
+                            fingertip_range(h, Fingertip::Index),
+                        ]
+                    })
+                    .collect::<Vec<_>>(),
+            ),
+        }
+    }
 }
 
 /// Unified ranges the aligned layout fills: wrist pose, thumb and index of both hands.

@@ -1,6 +1,8 @@
 //! Human hands: the unified layout itself (48 values), with gaze.
 
-use vlia_core::action_layout::{Fingertip, fingertip_range, unified_from_slice};
+use vlia_core::action_layout::{
+    Fingertip, fingertip_range, unified_from_slice, wrist_position_range,
+};
 use vlia_core::{ActionMask, Embodiment, Hand, JointSpec, LayoutKind, Result, UnifiedVector};
 
 /// Registry name.
@@ -84,6 +86,19 @@ impl Embodiment for HumanHands {
 
     fn action_mask(&self) -> ActionMask {
         ActionMask::ALL
+    }
+
+    /// Wrist and fingertip positions of both hands (not the rotations).
+    fn delta_mask(&self) -> ActionMask {
+        ActionMask::from_ranges(
+            &Hand::BOTH
+                .iter()
+                .flat_map(|&h| {
+                    std::iter::once(wrist_position_range(h))
+                        .chain(Fingertip::ALL.iter().map(move |&f| fingertip_range(h, f)))
+                })
+                .collect::<Vec<_>>(),
+        )
     }
 }
 

@@ -6,6 +6,7 @@ use burn::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 
+use vlia_core::delta_actions::from_delta;
 use vlia_core::normalization::{DatasetStats, NormMode};
 use vlia_core::{Observation, Policy, PolicyError, PolicyOutput, UNIFIED_DIM, UnifiedVector};
 
@@ -24,6 +25,9 @@ pub struct VliaPolicy {
     pub cot: bool,
     /// Sample intention tokens at this temperature (`None` = greedy).
     pub temperature: Option<f32>,
+    /// The model predicts actions relative to the state on each embodiment's
+    /// `delta_mask` (the run's `data.delta_actions`); off by default.
+    pub delta_actions: bool,
     pub device: Device,
     rng: StdRng,
 }
@@ -48,6 +52,7 @@ impl VliaPolicy {
             normalization,
             cot: true,
             temperature: None,
+            delta_actions: false,
             device,
             rng: StdRng::seed_from_u64(seed),
         }
@@ -57,7 +62,8 @@ impl VliaPolicy {
         let index = self.builder.embodiment_index(&observation.embodiment)?;
         let body = self.builder.embodiments[index].clone();
         let stats = self.stats.get(&observation.embodiment)?;
-        let mut state = body.to_unified(&observation.state)?;
+        let unified_state = body.to_unified(&observation.state)?;
+        let mut state = unified_state;
         stats.state.normalize(self.normalization, &mut state)?;
         let size = observation.image.size();
         let images =
@@ -107,6 +113,9 @@ impl VliaPolicy {
             v.copy_from_slice(step);
             stats.action.unnormalize(self.normalization, &mut v)?;
             chunk.push(v);
+        }
+        if self.delta_actions {
+            from_delta(&mut chunk, &unified_state, &body.delta_mask());
         }
         let actions = body.chunk_from_unified(&chunk, &observation.state)?;
         Ok(PolicyOutput { gaze, actions })

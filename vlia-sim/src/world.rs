@@ -178,7 +178,8 @@ impl GazeWorld {
 
 impl GazeWorld {
     /// Normalisation statistics of states and actions per embodiment, over every
-    /// `stride`-th frame of the sources training uses (`wild` too when `include_wild`).
+    /// `stride`-th frame of the sources training uses (`wild` too when `include_wild`),
+    /// after `prepare` (e.g. turning actions into deltas) as training will see them.
     /// Only real dimensions count: the embodiment's action mask, and for humans the
     /// present hand.
     pub fn norm_stats(
@@ -187,6 +188,7 @@ impl GazeWorld {
         horizon: usize,
         stride: usize,
         include_wild: bool,
+        prepare: &dyn Fn(&mut Sample),
     ) -> Result<DatasetStats> {
         let mut builders: std::collections::BTreeMap<String, (NormStatsBuilder, NormStatsBuilder)> =
             Default::default();
@@ -198,7 +200,8 @@ impl GazeWorld {
             let lengths = self.frames(source);
             for (index, n) in lengths.into_iter().enumerate() {
                 for t in (0..n).step_by(stride.max(1)) {
-                    let sample = self.sample(source, index, t, horizon, robot)?;
+                    let mut sample = self.sample(source, index, t, horizon, robot)?;
+                    prepare(&mut sample);
                     let (state, action) =
                         builders
                             .entry(sample.embodiment.clone())

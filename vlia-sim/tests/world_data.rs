@@ -23,7 +23,7 @@ fn small_world() -> GazeWorld {
 fn statistics_count_only_real_dimensions() {
     let mut world = small_world();
     let robot = Aloha::new(LayoutKind::ZeroPad);
-    let stats = world.norm_stats(&robot, 16, 3, true).unwrap();
+    let stats = world.norm_stats(&robot, 16, 3, true, &|_| {}).unwrap();
     let aloha = stats.get("aloha").unwrap();
     assert!(aloha.action.count[..14].iter().all(|&c| c > 0));
     assert!(aloha.action.count[14..].iter().all(|&c| c == 0));

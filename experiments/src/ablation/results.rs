@@ -42,6 +42,8 @@ pub struct AblationResults {
     pub finished_utc: String,
     pub machine: String,
     pub wall_seconds: f64,
+    /// Runs at once (`--jobs`).
+    pub jobs: usize,
     pub trainings: Vec<JobTiming>,
     pub variants: Vec<VariantResult>,
 }
@@ -90,13 +92,14 @@ fn describe(v: &VariantResult) -> String {
 
 fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
     let mut s = format!(
-        "# Ablation `{}` (preset `{}`)\n\n{}\n\nFinished {} on {}; wall time {:.1} min (trainings and evaluations, world generation included).\n\n",
+        "# Ablation `{}` (preset `{}`)\n\n{}\n\nFinished {} on {}; wall time {:.1} min with {} run(s) at a time (trainings and evaluations, world generation included).\n\n",
         results.name,
         results.preset,
         config.ablation.description,
         results.finished_utc,
         results.machine,
-        results.wall_seconds / 60.0
+        results.wall_seconds / 60.0,
+        results.jobs
     );
     s.push_str("Closed-loop successes / trials (success rate, 95% Wilson interval). Every variant faces the same seeded scenes.\n\n");
     s.push_str("| variant | ID | OOD-Position | OOD-Object | OOD-Scene | intention transfer (median % of diagonal) | counterfactual following |\n|---|---|---|---|---|---|---|\n");
@@ -174,6 +177,7 @@ pub fn write(
     rows: &[VariantResult],
     timing: &[JobTiming],
     wall_seconds: f64,
+    jobs: usize,
 ) -> Result<(PathBuf, PathBuf)> {
     let results = AblationResults {
         name: config.ablation.name.clone(),
@@ -181,6 +185,7 @@ pub fn write(
         finished_utc: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
         machine: machine_description(),
         wall_seconds,
+        jobs,
         trainings: timing.to_vec(),
         variants: rows.to_vec(),
     };

@@ -1,8 +1,13 @@
 //! Executes an ablation plan: pre-trainings, post-trainings (reused when their folder
 //! already holds the finished run of the same config, resumed when it holds part of it),
 //! then every variant's evaluation on the same seeded trials, then the results page.
+//! Independent runs of a stage go to `jobs` worker threads (Burn's CPU backend uses one
+//! core per run), and every run depends only on its own config and seed, so the results
+//! do not depend on `jobs`.
 
 use std::path::PathBuf;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use burn::prelude::*;
@@ -11,12 +16,12 @@ use vlia_core::normalization::DatasetStats;
 use vlia_heads::vlia::Vlia;
 
 use crate::ablation::config::{AblationConfig, slug};
-use crate::ablation::plan::{TrainJob, plan};
+use crate::ablation::plan::{TrainJob, VariantPlan, plan};
 use crate::ablation::results::{self, JobTiming, VariantResult};
 use crate::error::{ExperimentError, Result};
 use crate::evaluation::closed_loop::TABLE_SPLITS;
 use crate::evaluation::{EvalOptions, evaluate};
-use crate::run_setup::RunSetup;
+use crate::run_setup::{ProgressOutput, RunSetup};
 use crate::training::checkpoint;
 use crate::training::phase::total_steps;
 use crate::training::trainer::training_part;
@@ -31,7 +36,9 @@ pub struct AblationOptions {
     /// Replaces `[ablation] output_dir`.
     pub output_dir: Option<PathBuf>,
     pub device: Device,
-    pub progress: bool,
+    /// Runs at once (at least 1).
+    pub jobs: usize,
+    pub progress: ProgressOutput,
 }
 
 /// Where the results went.
@@ -49,25 +56,63 @@ struct Trained {
     model: Vlia,
     stats: DatasetStats,
     checkpoint: PathBuf,
+    timing: JobTiming,
 }
 
-fn say(progress: bool, message: &str) {
-    if progress {
-        eprintln!("{message}");
+/// Runs `work(i)` for every `i < n` on up to `jobs` threads; results in index order, the
+/// first error (by index) returned.
+fn parallel<T: Send>(
+    n: usize,
+    jobs: usize,
+    work: &(dyn Fn(usize) -> Result<T> + Sync),
+) -> Result<Vec<T>> {
+    let next = AtomicUsize::new(0);
+    let slots: Mutex<Vec<Option<Result<T>>>> = Mutex::new((0..n).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, n.max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    if i >= n {
+                        break;
+                    }
+                    let result = work(i);
+                    let failed = result.is_err();
+                    slots.lock().unwrap_or_else(|p| p.into_inner())[i] = Some(result);
+                    if failed {
+                        // Stop handing out work; runs already started finish.
+                        next.store(n, Ordering::SeqCst);
+                    }
+                }
+            });
+        }
+    });
+    let slots = slots.into_inner().unwrap_or_else(|p| p.into_inner());
+    let mut out = Vec::with_capacity(n);
+    for slot in slots {
+        match slot {
+            Some(Ok(v)) => out.push(v),
+            Some(Err(e)) => return Err(e),
+            None => {
+                return Err(ExperimentError::Invalid(
+                    "a run was not started because an earlier one failed".into(),
+                ));
+            }
+        }
     }
+    Ok(out)
 }
 
-fn run_job(
-    job: &TrainJob,
-    registry: &Registry,
-    options: &AblationOptions,
-    timing: &mut Vec<JobTiming>,
-) -> Result<Trained> {
+fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Result<Trained> {
     let setup = RunSetup::new(&job.config, registry)?;
     let total = total_steps(&job.config.train);
     let started = Instant::now();
     let latest = checkpoint::latest(&job.dir.join("checkpoints"))?;
     let mut resume = false;
+    let pick = |model: Vlia, ema: Option<Vlia>| match (job.config.eval.use_ema, ema) {
+        (true, Some(ema)) => ema,
+        _ => model,
+    };
     if let Some(path) = &latest {
         let meta = checkpoint::read_meta(path)?;
         if training_part(&meta.config) != training_part(&job.config) {
@@ -77,32 +122,29 @@ fn run_job(
             ));
         }
         if meta.step == total {
-            say(
-                options.progress,
-                &format!("  reusing the finished run in {}", job.dir.display()),
-            );
+            options.progress.say(&format!(
+                "  reusing the finished run in {}",
+                job.dir.display()
+            ));
             let loaded = checkpoint::load(path, setup.init_model(&options.device)?)?;
-            let model = match (job.config.eval.use_ema, loaded.ema) {
-                (true, Some(ema)) => ema,
-                _ => loaded.model,
-            };
-            timing.push(JobTiming {
-                dir: job.dir.clone(),
-                used_by: job.used_by.clone(),
-                steps: total,
-                seconds: None,
-            });
             return Ok(Trained {
-                model,
+                model: pick(loaded.model, loaded.ema),
                 stats: loaded.meta.stats,
                 checkpoint: path.clone(),
+                timing: JobTiming {
+                    dir: job.dir.clone(),
+                    used_by: job.used_by.clone(),
+                    steps: total,
+                    seconds: None,
+                },
             });
         }
         resume = true;
-        say(
-            options.progress,
-            &format!("  resuming {} from step {}", job.dir.display(), meta.step),
-        );
+        options.progress.say(&format!(
+            "  resuming {} from step {}",
+            job.dir.display(),
+            meta.step
+        ));
     }
     let outcome = train(
         &setup,
@@ -111,24 +153,74 @@ fn run_job(
             resume,
             stop_after: None,
             device: options.device.clone(),
-            progress: options.progress,
+            progress: options.progress.clone(),
         },
     )?;
-    let seconds = started.elapsed().as_secs_f64();
-    timing.push(JobTiming {
-        dir: job.dir.clone(),
-        used_by: job.used_by.clone(),
-        steps: total,
-        seconds: Some(seconds),
-    });
-    let model = match (job.config.eval.use_ema, outcome.ema) {
-        (true, Some(ema)) => ema,
-        _ => outcome.model,
-    };
     Ok(Trained {
-        model,
+        model: pick(outcome.model, outcome.ema),
         stats: outcome.stats,
         checkpoint: outcome.checkpoint,
+        timing: JobTiming {
+            dir: job.dir.clone(),
+            used_by: job.used_by.clone(),
+            steps: total,
+            seconds: Some(started.elapsed().as_secs_f64()),
+        },
+    })
+}
+
+fn run_stage(
+    name: &str,
+    jobs: &[TrainJob],
+    registry: &Registry,
+    options: &AblationOptions,
+) -> Result<Vec<Trained>> {
+    for (i, job) in jobs.iter().enumerate() {
+        options.progress.say(&format!(
+            "[{name} {}/{}] {} for {}",
+            i + 1,
+            jobs.len(),
+            job.dir.display(),
+            job.used_by.join(", ")
+        ));
+    }
+    parallel(jobs.len(), options.jobs, &|i| {
+        run_job(&jobs[i], registry, options)
+    })
+}
+
+fn evaluate_variant(
+    variant: &VariantPlan,
+    weights: &Trained,
+    root: &std::path::Path,
+    registry: &Registry,
+    options: &AblationOptions,
+) -> Result<VariantResult> {
+    let setup = RunSetup::new(&variant.config, registry)?;
+    let figure_dir = root.join("variants").join(slug(&variant.name));
+    std::fs::create_dir_all(&figure_dir).map_err(|e| ExperimentError::file(&figure_dir, e))?;
+    let report = evaluate(
+        &setup,
+        &weights.model,
+        &weights.stats,
+        &EvalOptions {
+            device: options.device.clone(),
+            splits: TABLE_SPLITS.to_vec(),
+            cot: variant.config.model.cot,
+            figure_dir: Some(figure_dir.clone()),
+            progress: options.progress.clone(),
+        },
+    )?;
+    let json =
+        serde_json::to_vec_pretty(&report).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    vlia_core::io::atomic_write(&figure_dir.join("eval.json"), &json)?;
+    Ok(VariantResult {
+        name: variant.name.clone(),
+        config: variant.config.clone(),
+        pretrained: variant.pretrain.is_some(),
+        checkpoint: weights.checkpoint.clone(),
+        figure_dir,
+        report,
     })
 }
 
@@ -151,85 +243,45 @@ pub fn run(options: &AblationOptions, registry: &Registry) -> Result<AblationOut
         .unwrap_or_else(|| config.ablation.output_dir.clone());
     let root = output_dir.join(format!("{}-{preset_name}", slug(&config.ablation.name)));
     let plan = plan(&root, &variants)?;
-    say(
-        options.progress,
-        &format!(
-            "ablation `{}` ({preset_name}): {} variants, {} pre-training(s), {} post-training(s) -> {}",
-            config.ablation.name,
-            plan.variants.len(),
-            plan.pretrains.len(),
-            plan.posttrains.len(),
-            root.display()
-        ),
-    );
-    let mut timing = Vec::new();
-    for (i, job) in plan.pretrains.iter().enumerate() {
-        say(
-            options.progress,
-            &format!(
-                "[pre-training {}/{}] for {}",
-                i + 1,
-                plan.pretrains.len(),
-                job.used_by.join(", ")
-            ),
-        );
-        run_job(job, registry, options, &mut timing)?;
-    }
-    let mut trained = Vec::new();
-    for (i, job) in plan.posttrains.iter().enumerate() {
-        say(
-            options.progress,
-            &format!(
-                "[post-training {}/{}] for {}",
-                i + 1,
-                plan.posttrains.len(),
-                job.used_by.join(", ")
-            ),
-        );
-        trained.push(run_job(job, registry, options, &mut timing)?);
-    }
-    let mut rows = Vec::new();
-    for (i, variant) in plan.variants.iter().enumerate() {
-        say(
-            options.progress,
-            &format!(
-                "[evaluation {}/{}] {}",
-                i + 1,
-                plan.variants.len(),
-                variant.name
-            ),
-        );
-        let setup = RunSetup::new(&variant.config, registry)?;
-        let weights = &trained[variant.posttrain];
-        let figure_dir = root.join("variants").join(slug(&variant.name));
-        std::fs::create_dir_all(&figure_dir).map_err(|e| ExperimentError::file(&figure_dir, e))?;
-        let report = evaluate(
-            &setup,
-            &weights.model,
-            &weights.stats,
-            &EvalOptions {
-                device: options.device.clone(),
-                splits: TABLE_SPLITS.to_vec(),
-                cot: variant.config.model.cot,
-                figure_dir: Some(figure_dir.clone()),
-                progress: options.progress,
-            },
-        )?;
-        let json = serde_json::to_vec_pretty(&report)
-            .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
-        vlia_core::io::atomic_write(&figure_dir.join("eval.json"), &json)?;
-        rows.push(VariantResult {
-            name: variant.name.clone(),
-            config: variant.config.clone(),
-            pretrained: variant.pretrain.is_some(),
-            checkpoint: weights.checkpoint.clone(),
-            figure_dir,
-            report,
-        });
-    }
+    options.progress.say(&format!(
+        "ablation `{}` ({preset_name}): {} variants, {} pre-training(s), {} post-training(s), {} at a time -> {}",
+        config.ablation.name,
+        plan.variants.len(),
+        plan.pretrains.len(),
+        plan.posttrains.len(),
+        options.jobs.max(1),
+        root.display()
+    ));
+    let pretrained = run_stage("pre-training", &plan.pretrains, registry, options)?;
+    let trained = run_stage("post-training", &plan.posttrains, registry, options)?;
+    options
+        .progress
+        .say(&format!("[evaluation] {} variants", plan.variants.len()));
+    let rows = parallel(plan.variants.len(), options.jobs, &|i| {
+        let variant = &plan.variants[i];
+        evaluate_variant(
+            variant,
+            &trained[variant.posttrain],
+            &root,
+            registry,
+            options,
+        )
+    })?;
+    let timing: Vec<JobTiming> = pretrained
+        .iter()
+        .chain(&trained)
+        .map(|t| t.timing.clone())
+        .collect();
     let wall_seconds = started.elapsed().as_secs_f64();
-    let (results_md, results_json) =
-        results::write(&root, &config, preset_name, &rows, &timing, wall_seconds)?;
+    let (results_md, results_json) = results::write(
+        &root,
+        &config,
+        preset_name,
+        &rows,
+        &timing,
+        wall_seconds,
+        options.jobs,
+    )?;
     Ok(AblationOutcome {
         root,
         results_md,

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use experiments::ablation::{AblationOptions, run as run_ablation};
+use experiments::run_setup::ProgressOutput;
 use vlia_core::{DeviceChoice, Registry};
 
 pub fn run(
@@ -12,14 +13,24 @@ pub fn run(
     preset: Option<String>,
     output_dir: Option<PathBuf>,
     device: DeviceChoice,
+    jobs: Option<usize>,
 ) -> Result<(), String> {
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        return Err("--jobs must be at least 1".into());
+    }
     let outcome = run_ablation(
         &AblationOptions {
             config_path: config_path.to_path_buf(),
             preset,
             output_dir,
             device: device.device().map_err(|e| e.to_string())?,
-            progress: true,
+            jobs,
+            progress: if jobs > 1 {
+                ProgressOutput::Shared(indicatif::MultiProgress::new())
+            } else {
+                ProgressOutput::Terminal
+            },
         },
         registry,
     )

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use experiments::evaluation::report::load_for_eval;
 use experiments::evaluation::{EvalOptions, evaluate};
-use experiments::run_setup::RunSetup;
+use experiments::run_setup::{ProgressOutput, RunSetup};
 use vlia_core::{DeviceChoice, ExperimentConfig, Registry, load_config};
 use vlia_sim::scene::Split;
 
@@ -30,7 +30,7 @@ pub fn run(
             splits: Split::ALL.to_vec(),
             cot: cot.unwrap_or(config.model.cot),
             figure_dir: Some(out_dir.clone()),
-            progress: true,
+            progress: ProgressOutput::Terminal,
         },
     )
     .map_err(|e| e.to_string())?;

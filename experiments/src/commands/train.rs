@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use experiments::run_setup::RunSetup;
+use experiments::run_setup::{ProgressOutput, RunSetup};
 use experiments::training::{TrainOptions, train};
 use vlia_core::{DeviceChoice, ExperimentConfig, Registry, load_config};
 
@@ -23,7 +23,7 @@ pub fn run(
             resume,
             stop_after,
             device: device.device().map_err(|e| e.to_string())?,
-            progress: true,
+            progress: ProgressOutput::Terminal,
         },
     )
     .map_err(|e| e.to_string())?;

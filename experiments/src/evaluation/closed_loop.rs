@@ -66,6 +66,7 @@ pub fn policy(
         seed,
     );
     policy.cot = cot;
+    policy.delta_actions = setup.config.data.delta_actions;
     policy
 }
 

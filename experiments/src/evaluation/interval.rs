@@ -36,8 +36,17 @@ impl Rate {
             successes,
             trials,
             rate: p,
-            low: (centre - half).max(0.0),
-            high: (centre + half).min(1.0),
+            // Exact at the ends (rounding would give 0.9999999999999999).
+            low: if successes == 0 {
+                0.0
+            } else {
+                (centre - half).max(0.0)
+            },
+            high: if successes == trials {
+                1.0
+            } else {
+                (centre + half).min(1.0)
+            },
         }
     }
 

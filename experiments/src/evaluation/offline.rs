@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use vlia_core::action_layout::{
     Fingertip, fingertip_range, wrist_position_range, wrist_rotation_range,
 };
+use vlia_core::delta_actions::from_delta;
 use vlia_core::gaze::gaze_error_percent;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::rotation::{Rot6d, geodesic_angle_deg};
@@ -18,7 +19,7 @@ use vlia_sim::world::{GazeWorld, Source};
 
 use crate::error::{ExperimentError, Result};
 use crate::run_setup::RunSetup;
-use crate::training::batches::normalised;
+use crate::training::batches::prepared;
 
 /// One held-out frame with the model's prediction.
 #[derive(Clone, Debug)]
@@ -90,11 +91,14 @@ pub fn predict(
         }
     }
     let mut rng = StdRng::seed_from_u64(config.eval.seed);
+    let masks = setup.delta_masks();
+    let none = vlia_core::ActionMask::NONE;
+    let mask_of = |s: &Sample| masks.get(&s.embodiment).unwrap_or(&none);
     let mut out = Vec::with_capacity(frames.len());
     for chunk in frames.chunks(32) {
         let normalized: Vec<Sample> = chunk
             .iter()
-            .map(|(_, _, s)| normalised(s.clone(), stats, mode))
+            .map(|(_, _, s)| prepared(s.clone(), mask_of(s), stats, mode))
             .collect::<Result<_>>()?;
         let batch = Batch::collate(&normalized)?;
         let inputs = setup.builder.inputs(&batch, device)?;
@@ -126,6 +130,7 @@ pub fn predict(
                 human.action.unnormalize(mode, &mut v)?;
                 actions.push(v);
             }
+            from_delta(&mut actions, &sample.state, mask_of(sample));
             out.push(FramePrediction {
                 clip: *clip,
                 frame: *t,

@@ -14,7 +14,7 @@ use crate::evaluation::closed_loop::{self, SplitSummary, TransferSummary};
 use crate::evaluation::counterfactual::{self, CounterfactualSummary};
 use crate::evaluation::offline::{self, OfflineMetrics};
 use crate::evaluation::prediction_figure;
-use crate::run_setup::{RunSetup, progress_bar};
+use crate::run_setup::{ProgressOutput, RunSetup};
 use crate::training::checkpoint;
 
 /// What to evaluate and where to put figures.
@@ -26,7 +26,7 @@ pub struct EvalOptions {
     pub cot: bool,
     /// Folder for `predictions.png` (none = no figure).
     pub figure_dir: Option<PathBuf>,
-    pub progress: bool,
+    pub progress: ProgressOutput,
 }
 
 /// Everything measured about one model.
@@ -91,10 +91,10 @@ pub fn evaluate(
         .iter()
         .map(|&s| closed_loop::trials(setup, s))
         .sum();
-    let bar = progress_bar(episodes as u64, "closed loop")?;
-    if !options.progress {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
+    let bar = options.progress.bar(
+        episodes as u64,
+        &format!("closed loop {}", setup.config.run.name),
+    )?;
     let mut done = 0u64;
     let results = closed_loop::run_splits(
         setup,

@@ -1,16 +1,19 @@
 //! Training batches from GazeWorld: which demonstrations a phase draws from, the
 //! human:robot mixture of post-training, synchronised augmentation and normalisation.
 
+use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use rand::{Rng, RngExt};
 use vlia_core::augment::{AugmentConfig, Augmentation};
+use vlia_core::delta_actions::to_delta;
 use vlia_core::mixture::MixtureSampler;
 use vlia_core::normalization::{DatasetStats, NormMode};
-use vlia_core::{Batch, Embodiment, Sample};
+use vlia_core::{ActionMask, Batch, Embodiment, Sample};
 use vlia_sim::world::{GazeWorld, Source};
 
 use crate::error::{ExperimentError, Result};
+use crate::run_setup::RunSetup;
 use crate::training::Phase;
 
 /// Every (demonstration, frame) of one source.
@@ -32,6 +35,7 @@ pub struct TrainingData {
     horizon: usize,
     normalization: NormMode,
     augment: Option<AugmentConfig>,
+    delta_masks: BTreeMap<String, ActionMask>,
     wild: Vec<(usize, usize)>,
     on_task: Vec<(usize, usize)>,
     robot_frames: Vec<(usize, usize)>,
@@ -39,18 +43,11 @@ pub struct TrainingData {
 }
 
 impl TrainingData {
-    /// `human_fraction` is post-training's share of on-task human samples.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        world: GazeWorld,
-        stats: DatasetStats,
-        robot: Arc<dyn Embodiment>,
-        horizon: usize,
-        normalization: NormMode,
-        augment: Option<AugmentConfig>,
-        human_fraction: f64,
-        needs_posttrain: bool,
-    ) -> Result<Self> {
+    /// The batches of `setup`'s config from its `world`, normalised with `stats`.
+    pub fn new(setup: &RunSetup, world: GazeWorld, stats: DatasetStats) -> Result<Self> {
+        let config = &setup.config;
+        let human_fraction = config.data.human_fraction;
+        let needs_posttrain = config.train.steps > 0;
         let wild = frames_of(&world, Source::HumanWild);
         let on_task = frames_of(&world, Source::HumanOnTask);
         let robot_frames = frames_of(&world, Source::Robot);
@@ -74,10 +71,11 @@ impl TrainingData {
         Ok(TrainingData {
             world,
             stats,
-            robot,
-            horizon,
-            normalization,
-            augment,
+            robot: setup.robot.clone(),
+            horizon: config.model.horizon,
+            normalization: config.data.normalization,
+            augment: config.data.augment,
+            delta_masks: setup.delta_masks(),
             wild,
             on_task,
             robot_frames,
@@ -120,6 +118,9 @@ impl TrainingData {
                 sample.image = image;
                 sample.gaze = gaze;
             }
+            if let Some(mask) = self.delta_masks.get(&sample.embodiment) {
+                to_delta(&mut sample, mask);
+            }
             self.stats
                 .normalize_sample(self.normalization, &mut sample)?;
             samples.push(sample);
@@ -128,8 +129,14 @@ impl TrainingData {
     }
 }
 
-/// A sample with its state and actions normalised (evaluation's held-out data).
-pub fn normalised(mut sample: Sample, stats: &DatasetStats, mode: NormMode) -> Result<Sample> {
+/// A held-out sample as the model sees it: deltas on `mask`, then normalised.
+pub fn prepared(
+    mut sample: Sample,
+    mask: &ActionMask,
+    stats: &DatasetStats,
+    mode: NormMode,
+) -> Result<Sample> {
+    to_delta(&mut sample, mask);
     stats.normalize_sample(mode, &mut sample)?;
     Ok(sample)
 }

@@ -16,13 +16,13 @@ use vlia_core::normalization::DatasetStats;
 use vlia_heads::vlia::Vlia;
 
 use crate::error::{ExperimentError, Result};
-use crate::run_setup::{RunSetup, progress_bar};
+use crate::run_setup::{ProgressOutput, RunSetup};
 use crate::training::batches::TrainingData;
 use crate::training::checkpoint::{self, CheckpointMeta};
+use crate::training::ema;
 use crate::training::metrics_log::{MetricsLog, StepRecord};
 use crate::training::phase::{phase_of, total_steps};
 use crate::training::step_rng::step_rng;
-use crate::training::ema;
 
 /// How to run a training.
 #[derive(Clone, Debug)]
@@ -35,8 +35,8 @@ pub struct TrainOptions {
     pub stop_after: Option<usize>,
     /// The compute device (training runs on its autodiff twin).
     pub device: Device,
-    /// Show a progress bar.
-    pub progress: bool,
+    /// Where the progress bar goes.
+    pub progress: ProgressOutput,
 }
 
 /// What a training produced.
@@ -151,7 +151,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     let total = total_steps(train);
     let dir = options.out_dir.join("checkpoints");
     let start = starting_point(setup, options, &dir)?;
-    let mut world = setup.generate_world()?;
+    let mut world = setup.generate_world(&options.progress)?;
     let stats = match start.stats {
         Some(s) => s,
         None => setup.norm_stats(&mut world)?,
@@ -162,16 +162,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         toml::to_string_pretty(config).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
     vlia_core::io::atomic_write(&options.out_dir.join("config.toml"), config_text.as_bytes())?;
     stats.save(&options.out_dir.join("norm_stats.json"))?;
-    let mut data = TrainingData::new(
-        world,
-        stats.clone(),
-        setup.robot.clone(),
-        config.model.horizon,
-        config.data.normalization,
-        config.data.augment,
-        config.data.human_fraction,
-        train.steps > 0,
-    )?;
+    let mut data = TrainingData::new(setup, world, stats.clone())?;
     let metrics_path = options.out_dir.join("metrics.jsonl");
     let mut log = MetricsLog::open(&metrics_path, start.step)?;
 
@@ -184,10 +175,9 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     let mut frozen = false;
     let mut step = start.step;
     let end = options.stop_after.map_or(total, |s| s.min(total));
-    let bar = progress_bar(total as u64, "training")?;
-    if !options.progress {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
+    let bar = options
+        .progress
+        .bar(total as u64, &format!("training {}", config.run.name))?;
     bar.set_position(step as u64);
     let mut last_checkpoint = checkpoint::latest(&dir)?;
     let started = Instant::now();

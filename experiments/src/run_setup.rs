@@ -177,6 +177,8 @@ impl ProgressOutput {
         match self {
             ProgressOutput::Hidden => {}
             ProgressOutput::Terminal => eprintln!("{message}"),
+            // Hidden bars (stderr is not a terminal) swallow `println`: print plainly.
+            ProgressOutput::Shared(multi) if multi.is_hidden() => eprintln!("{message}"),
             ProgressOutput::Shared(multi) => {
                 let _ = multi.println(message);
             }

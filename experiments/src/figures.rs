@@ -28,32 +28,28 @@ fn plot_error(path: &Path) -> impl Fn(String) -> ExperimentError + '_ {
     move |e| ExperimentError::file(path, format!("cannot draw the chart: {e}"))
 }
 
-/// Total, action and intention losses against the step, log scale, with the start of
-/// post-training marked.
+/// Total, action and intention losses against the step, with the start of post-training
+/// marked.
 pub fn loss_curve(records: &[StepRecord], path: &Path) -> Result<()> {
     register_font();
     let err = plot_error(path);
-    // Log scale: keep values positive.
-    fn positive(v: f32) -> f64 {
-        f64::from(v).max(1e-4)
-    }
     type Series = (&'static str, RGBColor, fn(&StepRecord) -> f64);
     let series: [Series; 3] = [
-        ("total", BLACK, |r| positive(r.loss)),
-        ("action (flow matching)", BLUE, |r| positive(r.action_loss)),
-        ("intention (CE)", RED, |r| positive(r.intent_loss)),
+        ("total", BLACK, |r| f64::from(r.loss)),
+        ("action (flow matching)", BLUE, |r| f64::from(r.action_loss)),
+        ("intention (CE)", RED, |r| f64::from(r.intent_loss)),
     ];
-    let (lo, hi) = records.iter().fold((f64::MAX, f64::MIN), |(lo, hi), r| {
-        let vals = [
-            positive(r.loss),
-            positive(r.action_loss),
-            positive(r.intent_loss),
-        ];
-        (
-            vals.iter().copied().fold(lo, f64::min),
-            vals.iter().copied().fold(hi, f64::max),
-        )
-    });
+    // A linear axis from 0 to the largest value, so that every tick is labelled.
+    let lo = 0.0;
+    let largest = records
+        .iter()
+        .map(|r| f64::from(r.loss.max(r.action_loss).max(r.intent_loss)))
+        .fold(0.0, f64::max);
+    let hi = if largest.is_finite() && largest > 0.0 {
+        largest
+    } else {
+        1.0
+    };
     let last = records.last().map_or(1, |r| r.step + 1);
     let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
@@ -62,14 +58,15 @@ pub fn loss_curve(records: &[StepRecord], path: &Path) -> Result<()> {
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(0..last, (lo * 0.8..hi * 1.25).log_scale())
+        .build_cartesian_2d(0..last, lo..hi * 1.05)
         .map_err(|e| err(e.to_string()))?;
     chart
         .configure_mesh()
         .x_desc("step")
-        .y_desc("loss (log scale)")
-        .y_labels(8)
-        .y_label_formatter(&|v| format!("{v:.3}"))
+        .y_desc("loss")
+        .y_labels(10)
+        .light_line_style(WHITE)
+        .y_label_formatter(&|v| format!("{v:.2}"))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| err(e.to_string()))?;
@@ -100,7 +97,7 @@ pub fn loss_curve(records: &[StepRecord], path: &Path) -> Result<()> {
         let x = first_post.step;
         chart
             .draw_series(std::iter::once(PathElement::new(
-                vec![(x, lo * 0.8), (x, hi * 1.25)],
+                vec![(x, lo), (x, hi * 1.05)],
                 RGBColor(0, 150, 0).stroke_width(2),
             )))
             .map_err(|e| err(e.to_string()))?
@@ -114,6 +111,7 @@ pub fn loss_curve(records: &[StepRecord], path: &Path) -> Result<()> {
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
@@ -173,6 +171,8 @@ pub fn grouped_rates(
             }
         })
         .y_desc("success rate")
+        .y_labels(11)
+        .light_line_style(WHITE)
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(|e| err(e.to_string()))?;

@@ -24,8 +24,8 @@ fn colour_around(image: &Image, p: GazePoint) -> [f32; 3] {
                 continue;
             }
             let i = 3 * (y as usize * size.width as usize + x as usize);
-            for c in 0..3 {
-                sum[c] += f32::from(image.data()[i + c]);
+            for (s, &v) in sum.iter_mut().zip(&image.data()[i..i + 3]) {
+                *s += f32::from(v);
             }
             n += 1.0;
         }

@@ -142,3 +142,66 @@ pub fn plan(root: &Path, variants: &[(String, ExperimentConfig, bool)]) -> Resul
         variants: planned,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ablation::config::AblationConfig;
+
+    #[test]
+    fn the_shipped_ablation_shares_what_it_can() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/ablation.toml");
+        let config = AblationConfig::load(&path).unwrap();
+        let registry = vlia_embodiments::builtin_registry();
+        let (_, preset) = config.preset(Some("quick")).unwrap();
+        let variants: Vec<_> = config
+            .variants
+            .iter()
+            .map(|v| {
+                (
+                    v.name.clone(),
+                    config.variant_config(v, preset, &registry).unwrap(),
+                    v.pretrain,
+                )
+            })
+            .collect();
+        let plan = plan(Path::new("/out"), &variants).unwrap();
+        assert_eq!((plan.pretrains.len(), plan.posttrains.len()), (2, 6));
+        let by_name = |n: &str| plan.variants.iter().find(|v| v.name == n).unwrap();
+        let (ours, no_cot, aligned, pi0, robot_only) = (
+            by_name("ours"),
+            by_name("ours w/o CoT"),
+            by_name("ours (aligned layout)"),
+            by_name("pi0-like (no intention)"),
+            by_name("ours (robot only)"),
+        );
+        assert_eq!(ours.posttrain, no_cot.posttrain);
+        assert!(
+            !no_cot.config.model.cot,
+            "w/o CoT keeps its own inference setting"
+        );
+        assert_eq!(ours.pretrain, aligned.pretrain);
+        assert_ne!(ours.posttrain, aligned.posttrain);
+        assert_ne!(ours.pretrain, pi0.pretrain);
+        assert_eq!(robot_only.pretrain, None);
+        let post = &plan.posttrains[ours.posttrain].config.train;
+        assert_eq!((post.pretrain_steps, post.frozen_backbone_steps), (0, 0));
+        let pre = &plan.pretrains[ours.pretrain.unwrap()];
+        assert_eq!(pre.config.train.steps, 0);
+        assert_eq!(
+            post.init_from.as_deref(),
+            Some(
+                checkpoint::path_for(
+                    &pre.dir.join("checkpoints"),
+                    pre.config.train.pretrain_steps
+                )
+                .as_path()
+            )
+        );
+        let robot = &plan.posttrains[robot_only.posttrain].config;
+        assert_eq!(
+            (robot.data.human_fraction, robot.train.init_from.clone()),
+            (0.0, None)
+        );
+    }
+}

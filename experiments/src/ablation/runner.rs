@@ -20,6 +20,7 @@ use crate::ablation::plan::{TrainJob, VariantPlan, plan};
 use crate::ablation::results::{self, JobTiming, VariantResult};
 use crate::error::{ExperimentError, Result};
 use crate::evaluation::closed_loop::TABLE_SPLITS;
+use crate::evaluation::report::eval_weights;
 use crate::evaluation::{EvalOptions, evaluate};
 use crate::run_setup::{ProgressOutput, RunSetup};
 use crate::training::checkpoint;
@@ -109,10 +110,7 @@ fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Re
     let started = Instant::now();
     let latest = checkpoint::latest(&job.dir.join("checkpoints"))?;
     let mut resume = false;
-    let pick = |model: Vlia, ema: Option<Vlia>| match (job.config.eval.use_ema, ema) {
-        (true, Some(ema)) => ema,
-        _ => model,
-    };
+    let pick = |model, ema| eval_weights(job.config.eval.use_ema, model, ema);
     if let Some(path) = &latest {
         let meta = checkpoint::read_meta(path)?;
         if training_part(&meta.config) != training_part(&job.config) {

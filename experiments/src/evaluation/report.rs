@@ -41,6 +41,14 @@ pub struct EvalReport {
     pub seconds: f64,
 }
 
+/// The weights to evaluate: the EMA copy when the run kept one and `use_ema` asks for it.
+pub fn eval_weights(use_ema: bool, model: Vlia, ema: Option<Vlia>) -> Vlia {
+    match (use_ema, ema) {
+        (true, Some(ema)) => ema,
+        _ => model,
+    }
+}
+
 /// The weights a checkpoint evaluates with (EMA when kept and `eval.use_ema`) and its
 /// normalisation statistics.
 pub fn load_for_eval(
@@ -67,10 +75,7 @@ pub fn load_for_eval(
         ));
     }
     let loaded = checkpoint::load(path, setup.init_model(device)?)?;
-    let model = match (setup.config.eval.use_ema, loaded.ema) {
-        (true, Some(ema)) => ema,
-        _ => loaded.model,
-    };
+    let model = eval_weights(setup.config.eval.use_ema, loaded.model, loaded.ema);
     Ok((model, loaded.meta.stats))
 }
 

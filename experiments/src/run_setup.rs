@@ -67,6 +67,18 @@ impl RunSetup {
         })
     }
 
+    /// The settings of a training phase: pre-training may weigh the intention loss
+    /// differently (`train.pretrain_lambda_intent`).
+    pub fn settings_for(&self, phase: crate::training::phase::Phase) -> VliaSettings {
+        match (phase, self.config.train.pretrain_lambda_intent) {
+            (crate::training::phase::Phase::Pretrain, Some(lambda_intent)) => VliaSettings {
+                lambda_intent,
+                ..self.settings
+            },
+            _ => self.settings,
+        }
+    }
+
     /// A freshly initialised model; Burn's initialiser is seeded with the run seed so that
     /// two runs of one config start from the same weights.
     pub fn init_model(&self, device: &Device) -> Result<Vlia> {

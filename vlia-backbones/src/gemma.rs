@@ -32,11 +32,25 @@ pub struct GemmaConfig {
     pub norm_eps: f64,
 }
 
+/// Initial embedding rows of std 1/sqrt(width): the decoder multiplies its inputs by
+/// sqrt(width), so text (and intention) tokens enter the first block at RMS ~1, the scale
+/// of the projected image tokens. Burn's default N(0, 1) would put them at sqrt(width)
+/// (8 at width 64) and drown the image. Gemma's own init (std 0.02 at width 2048) gives
+/// RMS 0.9, about the same.
+pub fn embedding_initializer(width: usize) -> burn::nn::Initializer {
+    burn::nn::Initializer::Normal {
+        mean: 0.0,
+        std: 1.0 / (width.max(1) as f64).sqrt(),
+    }
+}
+
 impl GemmaConfig {
     pub fn init(&self, device: &Device) -> Gemma {
         let norm = GemmaRmsNormConfig::new(self.width).with_epsilon(self.norm_eps);
         Gemma {
-            embed_tokens: EmbeddingConfig::new(self.vocab_size, self.width).init(device),
+            embed_tokens: EmbeddingConfig::new(self.vocab_size, self.width)
+                .with_initializer(embedding_initializer(self.width))
+                .init(device),
             layers: (0..self.depth).map(|_| self.init_layer(device)).collect(),
             norm: norm.init(device),
             width: self.width,

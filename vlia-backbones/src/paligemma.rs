@@ -27,6 +27,16 @@ impl PaliGemmaConfig {
         }
     }
 
+    /// Between tiny and small: 64x64 images in 8x8 patches; vision width 96, depth 3,
+    /// 3 heads, MLP 384; decoder width 128, depth 3, 4 heads, 1 KV head, head_dim 32,
+    /// MLP 512.
+    pub fn base(vocab_size: usize) -> Self {
+        PaliGemmaConfig {
+            vision: SiglipConfig::new(64, 8, 96, 3, 384, 3),
+            decoder: GemmaConfig::new(vocab_size, 128, 3, 512, 4, 1, 32),
+        }
+    }
+
     /// The embedded default: 64x64 images in 8x8 patches; vision width 192, depth 4,
     /// 3 heads, MLP 768; decoder width 256, depth 4, 4 heads, 1 KV head, head_dim 64,
     /// MLP 1024.
@@ -49,6 +59,7 @@ impl PaliGemmaConfig {
     pub fn from_preset(preset: ModelPreset, vocab_size: usize) -> Self {
         match preset {
             ModelPreset::Tiny => Self::tiny(vocab_size),
+            ModelPreset::Base => Self::base(vocab_size),
             ModelPreset::Small => Self::small(vocab_size),
             ModelPreset::PaliGemma3b224 => Self::paligemma_3b_224(),
         }

@@ -77,6 +77,10 @@ pub enum ModelPreset {
     /// For unit tests: a second or so per forward pass on one core.
     #[serde(rename = "tiny")]
     Tiny,
+    /// Between `tiny` and `small`: wider and deeper than `tiny` at a few times its step
+    /// cost, for runs of tens of CPU minutes.
+    #[serde(rename = "base")]
+    Base,
     /// The embedded default (64x64 images).
     #[default]
     #[serde(rename = "small")]
@@ -143,6 +147,44 @@ pub struct ModelConfig {
     pub robot_intention: RobotIntention,
     #[serde(default)]
     pub intention_head: IntentionHeadConfig,
+    /// How a gaze point is read from the predicted token distribution.
+    #[serde(default)]
+    pub intention_decode: IntentionDecode,
+    /// Sizes that replace the preset's (absent = the preset's).
+    #[serde(default)]
+    pub size: ModelSize,
+}
+
+/// How the predicted intention is read out.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IntentionDecode {
+    /// The centre of each token's most likely bin (the CoT tokens the expert sees).
+    #[default]
+    Argmax,
+    /// The expected point under each token's distribution (later tokens conditioned on
+    /// the argmax of earlier ones); the expert still sees the argmax tokens.
+    Expected,
+}
+
+/// `[model.size]`: per-tower sizes over the preset. The action expert shares attention
+/// with the decoder, so its depth and heads follow the decoder's.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSize {
+    pub patch_size: Option<usize>,
+    pub vision_width: Option<usize>,
+    pub vision_depth: Option<usize>,
+    pub vision_heads: Option<usize>,
+    pub vision_mlp: Option<usize>,
+    pub decoder_width: Option<usize>,
+    pub decoder_depth: Option<usize>,
+    pub decoder_heads: Option<usize>,
+    pub decoder_kv_heads: Option<usize>,
+    pub decoder_head_dim: Option<usize>,
+    pub decoder_mlp: Option<usize>,
+    pub expert_width: Option<usize>,
+    pub expert_mlp: Option<usize>,
 }
 
 impl Default for ModelConfig {
@@ -157,6 +199,8 @@ impl Default for ModelConfig {
             intention_dropout: 0.0,
             robot_intention: RobotIntention::default(),
             intention_head: IntentionHeadConfig::default(),
+            intention_decode: IntentionDecode::default(),
+            size: ModelSize::default(),
         }
     }
 }
@@ -249,11 +293,16 @@ pub struct TrainConfig {
     /// optimiser and step start fresh.
     #[serde(default)]
     pub init_from: Option<PathBuf>,
+    /// `model.lambda_intent` for the pre-training phase (absent = the same as
+    /// post-training). Pre-training is where gaze labels are plentiful.
+    #[serde(default)]
+    pub pretrain_lambda_intent: Option<f64>,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
+            pretrain_lambda_intent: None,
             pretrain_steps: 0,
             steps: default_steps(),
             batch_size: default_batch_size(),
@@ -293,6 +342,11 @@ pub struct EvalConfig {
     /// Evaluate the EMA weights when the run keeps them.
     #[serde(default = "default_true")]
     pub use_ema: bool,
+    /// Closed loop with the instructed object's true projection (the plate once it is
+    /// held) placed as the CoT tokens instead of the predicted ones: the upper bound of
+    /// what intention can do for the action expert.
+    #[serde(default)]
+    pub oracle_intention: bool,
 }
 
 impl Default for EvalConfig {
@@ -304,6 +358,7 @@ impl Default for EvalConfig {
             held_out_clips: default_held_out_clips(),
             counterfactual_scenes: default_counterfactual_scenes(),
             use_ema: true,
+            oracle_intention: false,
         }
     }
 }
@@ -330,9 +385,13 @@ pub struct WorldConfig {
     /// Robot (ALOHA) demonstrations, in distribution only (the paper: 10 robot vs 50 human).
     #[serde(default = "default_robot_demos")]
     pub robot_demos: usize,
-    /// Range of the gaze lead before the hand arrives, seconds.
-    #[serde(default = "default_gaze_lead")]
-    pub gaze_lead_s: [f64; 2],
+    /// Range of the first look's length in human clips, seconds (its labels are invalid).
+    #[serde(default = "default_first_look")]
+    pub first_look_s: [f64; 2],
+    /// Range of the time from the eyes' landing on the named object to the hand's
+    /// movement onset, seconds (Land, Mennie & Rusted 1999: 0.56 s mean lead).
+    #[serde(default = "default_eye_hand_latency")]
+    pub eye_hand_latency_s: [f64; 2],
     /// Actions of each chunk executed before the policy is queried again.
     #[serde(default = "default_execute_steps")]
     pub execute_steps: usize,
@@ -350,7 +409,8 @@ impl Default for WorldConfig {
             human_on_task_clips: default_human_on_task(),
             human_wild_clips: default_human_wild(),
             robot_demos: default_robot_demos(),
-            gaze_lead_s: default_gaze_lead(),
+            first_look_s: default_first_look(),
+            eye_hand_latency_s: default_eye_hand_latency(),
             execute_steps: default_execute_steps(),
             max_steps: default_max_steps(),
         }
@@ -372,8 +432,11 @@ fn default_human_wild() -> usize {
 fn default_robot_demos() -> usize {
     10
 }
-fn default_gaze_lead() -> [f64; 2] {
-    [0.3, 0.5]
+fn default_first_look() -> [f64; 2] {
+    [0.1, 0.2]
+}
+fn default_eye_hand_latency() -> [f64; 2] {
+    [0.4, 0.7]
 }
 fn default_execute_steps() -> usize {
     8
@@ -559,6 +622,28 @@ impl ModelConfig {
                 });
             }
         }
+        let z = &self.size;
+        for (key, value) in [
+            ("size.patch_size", z.patch_size),
+            ("size.vision_width", z.vision_width),
+            ("size.vision_depth", z.vision_depth),
+            ("size.vision_heads", z.vision_heads),
+            ("size.vision_mlp", z.vision_mlp),
+            ("size.decoder_width", z.decoder_width),
+            ("size.decoder_depth", z.decoder_depth),
+            ("size.decoder_heads", z.decoder_heads),
+            ("size.decoder_kv_heads", z.decoder_kv_heads),
+            ("size.decoder_head_dim", z.decoder_head_dim),
+            ("size.decoder_mlp", z.decoder_mlp),
+            ("size.expert_width", z.expert_width),
+            ("size.expert_mlp", z.expert_mlp),
+        ] {
+            if let Some(v) = value {
+                c.check((1..=65536).contains(&v), key, || {
+                    format!("must be in [1, 65536], got {v}")
+                });
+            }
+        }
     }
 }
 
@@ -654,6 +739,9 @@ impl TrainConfig {
             "a run needs steps: set train.steps and/or train.pretrain_steps above 0".into()
         });
         c.at_least("batch_size", self.batch_size, 1);
+        if let Some(l) = self.pretrain_lambda_intent {
+            c.in_range("pretrain_lambda_intent", l, 0.0, 1e6);
+        }
         c.positive("learning_rate", self.learning_rate);
         c.check(
             self.min_learning_rate.is_finite()
@@ -722,12 +810,20 @@ impl WorldConfig {
             format!("must be in [16, 1024] pixels, got {}", self.image_size)
         });
         c.in_range("fov_deg", self.fov_deg, 10.0, 120.0);
-        let [lo, hi] = self.gaze_lead_s;
-        c.check(
-            lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 2.0,
-            "gaze_lead_s",
-            || format!("must be [min, max] with 0 <= min <= max <= 2 seconds, got [{lo}, {hi}]"),
-        );
+        for (key, [lo, hi]) in [
+            ("first_look_s", self.first_look_s),
+            ("eye_hand_latency_s", self.eye_hand_latency_s),
+        ] {
+            c.check(
+                lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 2.0,
+                key,
+                || {
+                    format!(
+                        "must be [min, max] with 0 <= min <= max <= 2 seconds, got [{lo}, {hi}]"
+                    )
+                },
+            );
+        }
         c.at_least("execute_steps", self.execute_steps, 1);
         // Only meaningful with a valid horizon (a zero horizon is reported on its own).
         c.check(

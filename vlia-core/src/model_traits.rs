@@ -23,6 +23,49 @@ pub trait IntentionHead: Send + Sync + std::fmt::Debug {
     /// The pixel at the centre of the bin the tokens name.
     fn decode(&self, tokens: &[u32], image: ImageSize) -> crate::Result<GazePoint>;
 
+    /// The expected point under per-token distributions: `probs` holds one row of
+    /// `num_classes()` probabilities per token. Each token's expectation moves the
+    /// most likely point along what that token decides (an axis bin: one coordinate; a
+    /// grid cell: both), so any head whose tokens decode independently gets it for free.
+    fn decode_expected(&self, probs: &[Vec<f32>], image: ImageSize) -> crate::Result<GazePoint> {
+        let classes = self.num_classes();
+        if probs.len() != self.tokens_per_intention()
+            || probs.iter().any(|row| row.len() != classes)
+        {
+            return Err(crate::CoreError::invalid(format!(
+                "expected {} rows of {classes} probabilities, got {} rows",
+                self.tokens_per_intention(),
+                probs.len()
+            )));
+        }
+        let mode: Vec<u32> = probs
+            .iter()
+            .map(|row| {
+                (0..classes)
+                    .max_by(|&a, &b| row[a].total_cmp(&row[b]))
+                    .unwrap_or(0) as u32
+            })
+            .collect();
+        let base = self.decode(&mode, image)?;
+        let mut point = base;
+        for (position, row) in probs.iter().enumerate() {
+            let (mut x, mut y, mut total) = (0.0f64, 0.0f64, 0.0f64);
+            let mut tokens = mode.clone();
+            for (class, &p) in row.iter().enumerate() {
+                tokens[position] = class as u32;
+                let q = self.decode(&tokens, image)?;
+                x += f64::from(p) * f64::from(q.x);
+                y += f64::from(p) * f64::from(q.y);
+                total += f64::from(p);
+            }
+            if total > 0.0 {
+                point.x += (x / total) as f32 - base.x;
+                point.y += (y / total) as f32 - base.y;
+            }
+        }
+        Ok(point)
+    }
+
     /// Next-token cross-entropy of `logits` `[B, tokens, classes]` against `targets`
     /// `[B, tokens]`, averaged over the samples whose `gaze_mask` `[B]` is 1; samples with
     /// mask 0 contribute exactly nothing (value or gradient). Returns a scalar `[1]`.

@@ -2,7 +2,7 @@
 
 use crate::action_layout::{ActionMask, HandMask, UnifiedVector};
 use crate::error::{CoreError, Result, check_finite};
-use crate::gaze::GazeLabel;
+use crate::gaze::{GazeLabel, GazePoint};
 use crate::image::Image;
 
 /// One training example in the unified layout, whatever embodiment it came from.
@@ -77,4 +77,7 @@ pub struct Observation {
     pub embodiment: String,
     /// Native state vector of that embodiment.
     pub state: Vec<f32>,
+    /// An intention (pixel of `image`) to act on instead of predicting one: the oracle
+    /// row of the ablation, or a person steering the robot. `None` = predict it.
+    pub intention: Option<GazePoint>,
 }

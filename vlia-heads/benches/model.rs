@@ -14,7 +14,9 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_backbones::PaliGemmaConfig;
 use vlia_heads::flow_expert::FlowExpertConfig;
-use vlia_heads::vlia::{Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets, normal_tensor};
+use vlia_heads::vlia::{
+    IntentionChoice, Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets, normal_tensor,
+};
 
 const HORIZON: usize = 16;
 const TEXT: usize = 16;
@@ -122,7 +124,14 @@ fn main() {
         for i in 0..=10 {
             let noise = normal_tensor(&mut rng, [1, HORIZON, 48], &device);
             let start = Instant::now();
-            let out = inference.infer(&inputs, &settings(), true, noise, None, &mut rng);
+            let out = inference.infer(
+                &inputs,
+                &settings(),
+                true,
+                noise,
+                &IntentionChoice::Greedy,
+                &mut rng,
+            );
             let elapsed = start.elapsed();
             if i > 0 {
                 total.push(ms(elapsed));

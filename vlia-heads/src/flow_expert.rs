@@ -40,6 +40,12 @@ impl FlowExpertConfig {
         FlowExpertConfig::new(32, 2, 64, 2, 1, 32, horizon, num_embodiments)
     }
 
+    /// Pairs with the `base` VLM: width 64, depth 3, 4 heads, 1 KV head, head_dim 32,
+    /// MLP 256.
+    pub fn base(horizon: usize, num_embodiments: usize) -> Self {
+        FlowExpertConfig::new(64, 3, 256, 4, 1, 32, horizon, num_embodiments)
+    }
+
     /// The embedded default: width 128, depth 4, 4 heads, 1 KV head, head_dim 64, MLP 512.
     pub fn small(horizon: usize, num_embodiments: usize) -> Self {
         FlowExpertConfig::new(128, 4, 512, 4, 1, 64, horizon, num_embodiments)

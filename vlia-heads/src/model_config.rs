@@ -2,7 +2,7 @@
 
 use vlia_backbones::PaliGemmaConfig;
 use vlia_core::IntentionHead;
-use vlia_core::config::{ModelConfig, ModelPreset, RobotIntention};
+use vlia_core::config::{ModelConfig, ModelPreset, ModelSize, RobotIntention};
 
 use crate::error::{HeadsError, Result};
 use crate::flow_expert::FlowExpertConfig;
@@ -12,14 +12,14 @@ use crate::vlia::{VliaConfig, VliaSettings};
 pub fn text_len(preset: ModelPreset) -> usize {
     match preset {
         ModelPreset::Tiny => 12,
-        ModelPreset::Small => 16,
+        ModelPreset::Base | ModelPreset::Small => 16,
         ModelPreset::PaliGemma3b224 => 48,
     }
 }
 
-/// Model sizes for `config`: the preset, with the vision tower resized to `image_size`
-/// (tiny and small), a vocabulary of `vocab_size`, and one embodiment embedding per entry
-/// of the run's embodiment list.
+/// Model sizes for `config`: the preset with `[model.size]` over it, the vision tower
+/// resized to `image_size` (all presets but paligemma-3b-224), a vocabulary of
+/// `vocab_size`, and one embodiment embedding per entry of the run's embodiment list.
 pub fn vlia_config(
     config: &ModelConfig,
     head: &dyn IntentionHead,
@@ -28,13 +28,15 @@ pub fn vlia_config(
     image_size: usize,
 ) -> Result<VliaConfig> {
     let mut vlm = PaliGemmaConfig::from_preset(config.preset, vocab_size);
-    let expert = match config.preset {
+    let mut expert = match config.preset {
         ModelPreset::Tiny => FlowExpertConfig::tiny(config.horizon, num_embodiments),
+        ModelPreset::Base => FlowExpertConfig::base(config.horizon, num_embodiments),
         ModelPreset::Small => FlowExpertConfig::small(config.horizon, num_embodiments),
         ModelPreset::PaliGemma3b224 => {
             FlowExpertConfig::gemma_300m(config.horizon, num_embodiments)
         }
     };
+    apply_size(&config.size, &mut vlm, &mut expert)?;
     if config.preset == ModelPreset::PaliGemma3b224 {
         if image_size != vlm.vision.image_size {
             return Err(HeadsError::Invalid(format!(
@@ -57,6 +59,52 @@ pub fn vlia_config(
         head.num_classes(),
         text_len(config.preset),
     ))
+}
+
+/// Writes `[model.size]` over the preset and checks that the result fits together.
+fn apply_size(
+    size: &ModelSize,
+    vlm: &mut PaliGemmaConfig,
+    expert: &mut FlowExpertConfig,
+) -> Result<()> {
+    let set = |field: &mut usize, value: Option<usize>| {
+        if let Some(v) = value {
+            *field = v;
+        }
+    };
+    set(&mut vlm.vision.patch_size, size.patch_size);
+    set(&mut vlm.vision.width, size.vision_width);
+    set(&mut vlm.vision.depth, size.vision_depth);
+    set(&mut vlm.vision.num_heads, size.vision_heads);
+    set(&mut vlm.vision.mlp_dim, size.vision_mlp);
+    set(&mut vlm.decoder.width, size.decoder_width);
+    set(&mut vlm.decoder.depth, size.decoder_depth);
+    set(&mut vlm.decoder.num_heads, size.decoder_heads);
+    set(&mut vlm.decoder.num_kv_heads, size.decoder_kv_heads);
+    set(&mut vlm.decoder.head_dim, size.decoder_head_dim);
+    set(&mut vlm.decoder.mlp_dim, size.decoder_mlp);
+    set(&mut expert.width, size.expert_width);
+    set(&mut expert.mlp_dim, size.expert_mlp);
+    // The expert attends jointly with the decoder, layer by layer.
+    expert.depth = vlm.decoder.depth;
+    expert.num_heads = vlm.decoder.num_heads;
+    expert.num_kv_heads = vlm.decoder.num_kv_heads;
+    expert.head_dim = vlm.decoder.head_dim;
+    let v = &vlm.vision;
+    if !v.width.is_multiple_of(v.num_heads) {
+        return Err(HeadsError::Invalid(format!(
+            "model.size: vision_width {} is not a multiple of vision_heads {}",
+            v.width, v.num_heads
+        )));
+    }
+    let d = &vlm.decoder;
+    if !d.num_heads.is_multiple_of(d.num_kv_heads) {
+        return Err(HeadsError::Invalid(format!(
+            "model.size: decoder_heads {} is not a multiple of decoder_kv_heads {}",
+            d.num_heads, d.num_kv_heads
+        )));
+    }
+    Ok(())
 }
 
 /// The non-weight settings of `config`.

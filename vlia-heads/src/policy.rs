@@ -11,7 +11,8 @@ use vlia_core::normalization::{DatasetStats, NormMode};
 use vlia_core::{Observation, Policy, PolicyError, PolicyOutput, UNIFIED_DIM, UnifiedVector};
 
 use crate::model_inputs::InputBuilder;
-use crate::vlia::{Vlia, VliaInputs, VliaSettings, normal_tensor};
+use crate::vlia::{IntentionChoice, Vlia, VliaInputs, VliaSettings, normal_tensor};
+use vlia_core::config::IntentionDecode;
 
 /// The policy.
 #[derive(Debug)]
@@ -28,6 +29,8 @@ pub struct VliaPolicy {
     /// The model predicts actions relative to the state on each embodiment's
     /// `delta_mask` (the run's `data.delta_actions`); off by default.
     pub delta_actions: bool,
+    /// How the reported gaze point is read from the predicted distribution.
+    pub intention_decode: IntentionDecode,
     pub device: Device,
     rng: StdRng,
 }
@@ -53,6 +56,7 @@ impl VliaPolicy {
             cot: true,
             temperature: None,
             delta_actions: false,
+            intention_decode: IntentionDecode::Argmax,
             device,
             rng: StdRng::seed_from_u64(seed),
         }
@@ -89,16 +93,38 @@ impl VliaPolicy {
             [1, self.model.expert.horizon, UNIFIED_DIM],
             &self.device,
         );
+        // A given intention becomes the CoT tokens; otherwise the model predicts them.
+        let choice = match (observation.intention, self.temperature) {
+            (Some(point), _) => {
+                if !point.is_finite() || !size.contains(point) {
+                    return Err(crate::error::HeadsError::Invalid(format!(
+                        "the given intention {point:?} is not a pixel of the {}x{} image",
+                        size.width, size.height
+                    )));
+                }
+                IntentionChoice::Given(vec![self.builder.head.encode(point, size)?])
+            }
+            (None, Some(temperature)) => IntentionChoice::Sample { temperature },
+            (None, None) => IntentionChoice::Greedy,
+        };
         let out = self.model.infer(
             &inputs,
             &self.settings,
             self.cot,
             noise,
-            self.temperature,
+            &choice,
             &mut self.rng,
         );
-        let gaze = match out.intention.first() {
-            Some(tokens) if !tokens.is_empty() => Some(self.builder.head.decode(tokens, size)?),
+        let gaze = match (out.intention.first(), out.intention_probs.first()) {
+            (Some(tokens), _) if !tokens.is_empty() && observation.intention.is_some() => {
+                Some(self.builder.head.decode(tokens, size)?)
+            }
+            (Some(tokens), Some(probs)) if !tokens.is_empty() => {
+                Some(match self.intention_decode {
+                    IntentionDecode::Argmax => self.builder.head.decode(tokens, size)?,
+                    IntentionDecode::Expected => self.builder.head.decode_expected(probs, size)?,
+                })
+            }
             _ => None,
         };
         let values: Vec<f32> = out
@@ -107,18 +133,37 @@ impl VliaPolicy {
             .convert::<f32>()
             .try_to_vec()
             .map_err(|e| crate::error::HeadsError::Invalid(format!("{e:?}")))?;
-        let mut chunk: Vec<UnifiedVector> = Vec::with_capacity(self.model.expert.horizon);
-        for step in values.chunks_exact(UNIFIED_DIM) {
-            let mut v = [0.0f32; UNIFIED_DIM];
-            v.copy_from_slice(step);
-            stats.action.unnormalize(self.normalization, &mut v)?;
-            chunk.push(v);
+        let chunk: Vec<UnifiedVector> = values
+            .chunks_exact(UNIFIED_DIM)
+            .map(|step| {
+                let mut v = [0.0f32; UNIFIED_DIM];
+                v.copy_from_slice(step);
+                v
+            })
+            .collect();
+        let actions = self.native_chunk(chunk, observation)?;
+        Ok(PolicyOutput { gaze, actions })
+    }
+
+    /// The model's output chunk (normalised, unified, deltas where the run learns them)
+    /// as native actions of `observation`'s embodiment: denormalise, add the state back,
+    /// then the embodiment's own layout.
+    pub fn native_chunk(
+        &self,
+        mut chunk: Vec<UnifiedVector>,
+        observation: &Observation,
+    ) -> crate::error::Result<Vec<Vec<f32>>> {
+        let index = self.builder.embodiment_index(&observation.embodiment)?;
+        let body = self.builder.embodiments[index].clone();
+        let stats = self.stats.get(&observation.embodiment)?;
+        for v in &mut chunk {
+            stats.action.unnormalize(self.normalization, v)?;
         }
         if self.delta_actions {
+            let unified_state = body.to_unified(&observation.state)?;
             from_delta(&mut chunk, &unified_state, &body.delta_mask());
         }
-        let actions = body.chunk_from_unified(&chunk, &observation.state)?;
-        Ok(PolicyOutput { gaze, actions })
+        Ok(body.chunk_from_unified(&chunk, &observation.state)?)
     }
 }
 

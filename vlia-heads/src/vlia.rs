@@ -22,6 +22,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
+use vlia_backbones::gemma::embedding_initializer;
 use vlia_backbones::mask::positions;
 use vlia_backbones::{KvCache, PaliGemma, PaliGemmaConfig};
 
@@ -46,14 +47,18 @@ impl VliaConfig {
     pub fn init(&self, device: &Device) -> Result<Vlia, String> {
         self.expert.check_compatible(&self.vlm.decoder)?;
         let width = self.vlm.decoder.width;
+        // Intention tokens enter the decoder at the scale of text tokens (see
+        // `embedding_initializer`).
+        let std = 1.0 / (width.max(1) as f64).sqrt();
         Ok(Vlia {
             vlm: self.vlm.init(device),
             intention_start: Param::from_tensor(Tensor::random(
                 [width],
-                burn::tensor::Distribution::Normal(0.0, 0.02),
+                burn::tensor::Distribution::Normal(0.0, std),
                 device,
             )),
             intention_embed: EmbeddingConfig::new(self.intention_classes.max(1), width)
+                .with_initializer(embedding_initializer(width))
                 .init(device),
             intention_classifier: LinearConfig::new(width, self.intention_classes.max(1))
                 .init(device),
@@ -115,11 +120,28 @@ pub struct VliaLoss {
     pub total: Tensor<1>,
 }
 
+/// How inference picks the intention tokens the expert acts on.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum IntentionChoice {
+    /// The most likely token at each step.
+    #[default]
+    Greedy,
+    /// Sampled from softmax(logits / temperature).
+    Sample { temperature: f32 },
+    /// These tokens, one row of K per sample (an oracle or a person's choice); the
+    /// model's own distribution is still returned.
+    Given(Vec<Vec<u32>>),
+}
+
 /// What inference returns, with the time of each stage.
 #[derive(Clone, Debug)]
 pub struct VliaOutput {
-    /// Decoded intention tokens per sample (empty when CoT is off or K = 0).
+    /// Intention tokens per sample that the expert acted on (empty when CoT is off or
+    /// K = 0).
     pub intention: Vec<Vec<u32>>,
+    /// The model's distribution over each intention token, `[B][K][classes]` (empty
+    /// when CoT is off or K = 0).
+    pub intention_probs: Vec<Vec<Vec<f32>>>,
     /// `[B, H, 48]` normalised actions.
     pub actions: Tensor<3>,
     pub prefix_time: Duration,
@@ -402,15 +424,15 @@ impl Vlia {
     }
 
     /// Inference: the prefix once into the cache, then (with `cot`) the intention tokens
-    /// greedily (or sampled at `temperature`), then `settings.euler_steps` Euler steps of
-    /// the flow from `noise` `[B, H, 48]`, all against the same cache.
+    /// as `choice` says, then `settings.euler_steps` Euler steps of the flow from `noise`
+    /// `[B, H, 48]`, all against the same cache.
     pub fn infer(
         &self,
         inputs: &VliaInputs,
         settings: &VliaSettings,
         cot: bool,
         noise: Tensor<3>,
-        temperature: Option<f32>,
+        choice: &IntentionChoice,
         rng: &mut impl Rng,
     ) -> VliaOutput {
         let device = inputs.states.device();
@@ -422,11 +444,20 @@ impl Vlia {
         let p = cache.len();
 
         let started = Instant::now();
-        let (cache, intention, context_valid) = if cot && self.intention_tokens > 0 {
-            let (_, tokens, cache) = self.intention(cache, &valid, |_, logits| match temperature {
-                Some(t) if t > 0.0 => sample_rows(logits, t, rng),
-                _ => argmax_rows(logits),
-            });
+        let (cache, intention, intention_probs, context_valid) = if cot && self.intention_tokens > 0
+        {
+            let (logits, tokens, cache) =
+                self.intention(cache, &valid, |step, logits| match choice {
+                    IntentionChoice::Sample { temperature } if *temperature > 0.0 => {
+                        sample_rows(logits, *temperature, rng)
+                    }
+                    IntentionChoice::Given(rows) => rows
+                        .iter()
+                        .map(|row| row.get(step).copied().unwrap_or(0))
+                        .collect(),
+                    _ => argmax_rows(logits),
+                });
+            let probs = logits.map(probabilities).unwrap_or_default();
             let context: Vec<Vec<bool>> = valid
                 .iter()
                 .map(|v| {
@@ -436,9 +467,9 @@ impl Vlia {
                         .collect()
                 })
                 .collect();
-            (cache, tokens, context)
+            (cache, tokens, probs, context)
         } else {
-            (cache, vec![Vec::new(); b], valid)
+            (cache, vec![Vec::new(); b], Vec::new(), valid)
         };
         let _ = device.sync();
         let intention_time = started.elapsed();
@@ -451,12 +482,30 @@ impl Vlia {
         let _ = device.sync();
         VliaOutput {
             intention,
+            intention_probs,
             actions,
             prefix_time,
             intention_time,
             expert_time: started.elapsed(),
         }
     }
+}
+
+/// Softmax of `[B, K, C]` logits over C, as host rows `[B][K][C]`.
+fn probabilities(logits: Tensor<3>) -> Vec<Vec<Vec<f32>>> {
+    let [b, k, c] = logits.dims();
+    let flat: Vec<f32> = burn::tensor::activation::softmax(logits, 2)
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .unwrap_or_default();
+    (0..b)
+        .map(|i| {
+            (0..k)
+                .map(|j| flat[(i * k + j) * c..(i * k + j + 1) * c].to_vec())
+                .collect()
+        })
+        .collect()
 }
 
 /// Row-wise argmax of `[B, C]` logits, as host ids (no gradient flows through a choice).

@@ -6,7 +6,9 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_backbones::PaliGemmaConfig;
 use vlia_heads::flow_expert::FlowExpertConfig;
-use vlia_heads::vlia::{Vlia, VliaConfig, VliaInputs, VliaSettings, normal_tensor};
+use vlia_heads::vlia::{
+    IntentionChoice, Vlia, VliaConfig, VliaInputs, VliaSettings, normal_tensor,
+};
 
 fn inputs(device: &Device) -> (VliaInputs, Tensor<3>) {
     let mut rng = StdRng::seed_from_u64(4);
@@ -49,7 +51,7 @@ fn flex_and_ndarray_agree() {
             &settings,
             true,
             noise,
-            None,
+            &IntentionChoice::Greedy,
             &mut StdRng::seed_from_u64(0),
         );
         let actions: Vec<f32> = out

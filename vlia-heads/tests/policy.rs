@@ -150,6 +150,7 @@ fn the_policy_returns_a_gaze_point_and_native_actions() {
         instruction: "put the red cube on the plate".into(),
         embodiment: "aloha".into(),
         state: vec![0.0; 14],
+        intention: None,
     };
     let out = policy.infer(&observation).unwrap();
     let gaze = out.gaze.expect("CoT predicts a gaze point");

@@ -9,7 +9,9 @@ use rand::rngs::StdRng;
 use vlia_backbones::PaliGemmaConfig;
 use vlia_backbones::mask::{block_causal_mask, positions};
 use vlia_heads::flow_expert::{ExpertContext, FlowExpertConfig};
-use vlia_heads::vlia::{Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets, normal_tensor};
+use vlia_heads::vlia::{
+    IntentionChoice, Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets, normal_tensor,
+};
 
 const H: usize = 4;
 const K: usize = 2;
@@ -89,7 +91,14 @@ fn cached_inference_equals_an_uncached_full_forward() {
     let (inputs, _) = batch(&device, 1);
     let mut rng = StdRng::seed_from_u64(5);
     let noise = normal_tensor(&mut rng, [3, H, 48], &device);
-    let out = model.infer(&inputs, &settings(), true, noise.clone(), None, &mut rng);
+    let out = model.infer(
+        &inputs,
+        &settings(),
+        true,
+        noise.clone(),
+        &IntentionChoice::Greedy,
+        &mut rng,
+    );
     assert!(out.intention.iter().all(|t| t.len() == K));
 
     // Uncached: one pass over [prefix][start][tok1][tok2] with the block-causal mask.

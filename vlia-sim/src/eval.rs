@@ -20,6 +20,10 @@ pub struct ClosedLoopConfig {
     /// Step budget of an episode (at 30 fps, 300 steps are 10 s).
     pub max_steps: usize,
     pub sim: SimConfig,
+    /// Give the policy the oracle intention with each observation (the instructed
+    /// object's projection, the plate's once the object is held), as a human's eyes
+    /// would show it; the policy acts on it instead of predicting one.
+    pub oracle_intention: bool,
 }
 
 impl Default for ClosedLoopConfig {
@@ -28,12 +32,13 @@ impl Default for ClosedLoopConfig {
             execute_steps: 8,
             max_steps: 300,
             sim: SimConfig::default(),
+            oracle_intention: false,
         }
     }
 }
 
 /// The "oracle intention" of a frame: where the instructed object and the plate appear in
-/// the image. For scoring only, never a policy input.
+/// the image. For scoring, and as the given intention of oracle evaluation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OracleIntention {
     pub target: Option<GazePoint>,
@@ -94,6 +99,7 @@ pub fn observe(sim: &RobotSim, renderer: &mut Renderer) -> Observation {
         instruction: scene.instruction.clone(),
         embodiment: vlia_embodiments::aloha::NAME.into(),
         state: sim.state().to_vec(),
+        intention: None,
     }
 }
 
@@ -119,7 +125,15 @@ pub fn run_episode(
             sim.fail("ran out of steps");
             break;
         }
-        let observation = observe(&sim, renderer);
+        let mut observation = observe(&sim, renderer);
+        if config.oracle_intention {
+            let oracle = oracle_intention(&sim, renderer);
+            observation.intention = if sim.holds_target() {
+                oracle.plate
+            } else {
+                oracle.target
+            };
+        }
         let output = policy
             .infer(&observation)
             .map_err(|e| CoreError::invalid(format!("the policy failed: {e}")))?;

@@ -3,6 +3,21 @@
 //! little. Gaze is generated as a raw eye-tracker stream (120 Hz, with fixation jitter,
 //! saccades and blink dropouts) and then goes through the same filter and resampling as
 //! real data (`vlia_core::gaze_filter`, `vlia_core::gaze_resample`).
+//!
+//! The eyes follow the pattern measured in human object manipulation (Land, Mennie &
+//! Rusted 1999; Land & Hayhoe 2001; Johansson et al. 2001):
+//! - a short first look somewhere on the table (its labels are marked invalid: the eyes
+//!   are not yet on the task);
+//! - then the named object, while the hand still rests: the hand starts moving only
+//!   `eye_hand_latency_s` later (Land et al. measured a 0.56 s mean lead of the first
+//!   object-related fixation over manipulation), so these *intention frames* show an
+//!   unmoved hand and a gaze that only the instruction can explain;
+//! - the eyes stay on the object through the grasp and leave it at lift-off for the
+//!   landing site (the plate), arriving there well before the object (Johansson et al.);
+//! - in a pick-up there is no landing site: the eyes stay on the lifted object, following
+//!   its current position, so no label points at empty space;
+//! - a placing clip ends at the release, so "no hand in view" never pairs with "gaze on
+//!   the plate" (which is what a robot's first frame would look like).
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Vector3};
 use rand::rngs::StdRng;
@@ -30,9 +45,12 @@ pub struct HumanDemoConfig {
     pub fps: f64,
     /// Eye-tracker sampling rate.
     pub gaze_hz: f64,
-    /// How long before the hand arrives the eyes fixate the target (and later the
-    /// plate), seconds; drawn uniformly per clip.
-    pub gaze_lead_s: (f64, f64),
+    /// Length of the first look at a random table point, seconds; drawn per clip. Its
+    /// frames carry no intention and are marked gaze-invalid.
+    pub first_look_s: (f64, f64),
+    /// From the eyes' landing on the named object to the hand's movement onset, seconds;
+    /// drawn per clip.
+    pub eye_hand_latency_s: (f64, f64),
     /// Amplitude of head motion, metres of eye translation.
     pub head_motion_m: f64,
     /// Blinks per second (each a ~100 ms low-confidence dropout).
@@ -46,7 +64,8 @@ impl Default for HumanDemoConfig {
         HumanDemoConfig {
             fps: 30.0,
             gaze_hz: 120.0,
-            gaze_lead_s: (0.3, 0.5),
+            first_look_s: (0.1, 0.2),
+            eye_hand_latency_s: (0.4, 0.7),
             head_motion_m: 0.01,
             blink_rate_hz: 0.3,
             jitter_deg: 0.08,
@@ -64,6 +83,59 @@ pub struct HumanFrame {
     pub gaze: GazeLabel,
 }
 
+/// The phases of a clip, in order. Held-out gaze error is reported per phase.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum ClipPhase {
+    /// The first look, before the eyes go to the task (labels invalid).
+    FirstLook,
+    /// The eyes are on the named object, the hand has not moved yet: only the
+    /// instruction tells where the gaze is.
+    Intention,
+    /// From the hand's movement onset to lift-off.
+    Reaching,
+    /// From lift-off until the hand is over the plate (a pick-up: to the end).
+    Carrying,
+    /// Lowering onto the plate and releasing.
+    Placing,
+}
+
+impl ClipPhase {
+    pub const ALL: [ClipPhase; 5] = [
+        ClipPhase::FirstLook,
+        ClipPhase::Intention,
+        ClipPhase::Reaching,
+        ClipPhase::Carrying,
+        ClipPhase::Placing,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ClipPhase::FirstLook => "first look",
+            ClipPhase::Intention => "intention",
+            ClipPhase::Reaching => "reaching",
+            ClipPhase::Carrying => "carrying",
+            ClipPhase::Placing => "placing",
+        }
+    }
+}
+
+/// When the events of a clip happen, seconds from its first frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClipTimeline {
+    /// The eyes leave the first look for the named object.
+    pub gaze_to_target_s: f64,
+    /// The hand starts moving.
+    pub movement_onset_s: f64,
+    /// The hand reaches the object.
+    pub hand_at_target_s: f64,
+    /// The grip is closed and the object starts to rise; the eyes leave for the plate.
+    pub lift_off_s: f64,
+    /// The hand is over the plate and starts lowering (placing tasks).
+    pub placing_s: Option<f64>,
+    /// The object touches the plate (placing tasks).
+    pub hand_at_plate_s: Option<f64>,
+}
+
 /// A whole demonstration.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HumanClip {
@@ -71,12 +143,9 @@ pub struct HumanClip {
     /// The acting hand (the other one is absent).
     pub hand: Hand,
     pub frames: Vec<HumanFrame>,
-    /// When the hand reaches the object, and the plate (if the task places), seconds.
-    pub hand_at_target_s: f64,
-    pub hand_at_plate_s: Option<f64>,
-    /// When the eyes start moving to the object, and to the plate, seconds.
-    pub gaze_to_target_s: f64,
-    pub gaze_to_plate_s: Option<f64>,
+    pub timeline: ClipTimeline,
+    /// Video frame rate of `frames`.
+    pub fps: f64,
 }
 
 /// Grasp point in the wrist frame: under the palm, ahead of the wrist.
@@ -159,23 +228,35 @@ pub fn generate_clip(
     let rotation = reach_rotation(hand, &mut rng);
     let grasp = |object: Point3<f64>| object - rotation * GRASP_OFFSET;
 
-    // Keyframes of the wrist.
+    let draw = |rng: &mut StdRng, (lo, hi): (f64, f64)| {
+        if hi > lo {
+            rng.random_range(lo..=hi)
+        } else {
+            lo
+        }
+    };
+    let gaze_to_target_s = draw(&mut rng, config.first_look_s);
+    let movement_onset_s = gaze_to_target_s + draw(&mut rng, config.eye_hand_latency_s);
+
+    // Keyframes of the wrist: at rest until the movement onset.
     let rest = Point3::new(
         side * rng.random_range(0.14..0.22),
         rng.random_range(-0.3..-0.22),
         rng.random_range(0.08..0.14),
     );
-    let mut keys = vec![Key {
-        t: 0.0,
-        wrist: rest,
-        aperture: 1.0,
-    }];
-    let mut t = rng.random_range(0.2..0.5);
-    keys.push(Key {
-        t,
-        wrist: rest,
-        aperture: 1.0,
-    });
+    let mut keys = vec![
+        Key {
+            t: 0.0,
+            wrist: rest,
+            aperture: 1.0,
+        },
+        Key {
+            t: movement_onset_s,
+            wrist: rest,
+            aperture: 1.0,
+        },
+    ];
+    let mut t = movement_onset_s;
     let mut push = |keys: &mut Vec<Key>, dt: f64, wrist: Point3<f64>, aperture: f64| {
         t += dt;
         keys.push(Key { t, wrist, aperture });
@@ -189,8 +270,9 @@ pub fn generate_clip(
         1.0,
     );
     let hand_at_target_s = push(&mut keys, rng.random_range(0.25..0.35), grasp(target), 1.0);
-    let grasped_s = push(&mut keys, 0.2, grasp(target), 0.25);
+    let lift_off_s = push(&mut keys, 0.2, grasp(target), 0.25);
     let lift = Vector3::new(0.0, 0.0, 0.12);
+    let mut placing_s = None;
     let mut hand_at_plate_s = None;
     let mut released_s = None;
     let plate_centre = scene.plate
@@ -202,15 +284,15 @@ pub fn generate_clip(
     match scene.task {
         Task::PlaceOnPlate => {
             push(&mut keys, 0.3, grasp(target) + lift, 0.25);
-            push(
+            placing_s = Some(push(
                 &mut keys,
                 rng.random_range(0.6..0.9),
                 grasp(plate_centre) + lift,
                 0.25,
-            );
+            ));
             hand_at_plate_s = Some(push(&mut keys, 0.25, grasp(plate_centre), 0.25));
+            // The clip ends as the hand opens (see the module docs).
             released_s = Some(push(&mut keys, 0.2, grasp(plate_centre), 1.0));
-            push(&mut keys, 0.4, grasp(plate_centre) + lift, 1.0);
         }
         Task::PickUp => {
             push(&mut keys, 0.4, grasp(target) + lift * 1.6, 0.25);
@@ -218,21 +300,44 @@ pub fn generate_clip(
         }
     }
     let duration = t;
+    let timeline = ClipTimeline {
+        gaze_to_target_s,
+        movement_onset_s,
+        hand_at_target_s,
+        lift_off_s,
+        placing_s,
+        hand_at_plate_s,
+    };
+    // Where the named object is at time `t`: carried with the grip from lift-off on.
+    let carried = |t: f64| t >= lift_off_s && released_s.is_none_or(|r| t < r);
+    let object_at = |t: f64| -> Point3<f64> {
+        if carried(t) {
+            interpolate(&keys, t).0 + rotation * GRASP_OFFSET
+        } else if released_s.is_some_and(|r| t >= r) {
+            plate_centre - Vector3::new(0.0, 0.0, 0.004)
+        } else {
+            target
+        }
+    };
 
-    // Eyes: a first look somewhere on the table, then the target `lead` before the hand,
-    // then the plate `lead` before the hand gets there.
-    let lead = |rng: &mut StdRng| rng.random_range(config.gaze_lead_s.0..=config.gaze_lead_s.1);
-    let gaze_to_target_s = (hand_at_target_s - lead(&mut rng)).max(0.05);
-    let gaze_to_plate_s = hand_at_plate_s.map(|h| (h - lead(&mut rng)).max(grasped_s));
+    // Eyes: a first look somewhere on the table, the named object from
+    // `gaze_to_target_s` on, the plate from lift-off (placing tasks).
     let first_look = Point3::new(
         rng.random_range(-0.2..0.2),
         rng.random_range(-0.05..0.15),
         0.0,
     );
-    let mut fixations = vec![(0.0, first_look), (gaze_to_target_s, target)];
-    if let Some(t) = gaze_to_plate_s {
-        fixations.push((t, scene.plate));
+    let mut fixations = vec![
+        (0.0, Look::Point(first_look)),
+        (gaze_to_target_s, Look::NamedObject),
+    ];
+    if scene.task == Task::PlaceOnPlate {
+        fixations.push((lift_off_s, Look::Point(scene.plate)));
     }
+    let look_at_point = |look: Look, t: f64| match look {
+        Look::Point(p) => p,
+        Look::NamedObject => object_at(t),
+    };
 
     // Head: a small smooth sway around a per-clip eye position.
     let eye = Point3::new(
@@ -273,10 +378,10 @@ pub fn generate_clip(
             .iter()
             .rposition(|(start, _)| *start <= t)
             .unwrap_or(0);
-        let (start, point) = fixations[current];
-        let mut gaze = project(point);
+        let (start, look) = fixations[current];
+        let mut gaze = project(look_at_point(look, t));
         if current > 0 && t - start < saccade_s {
-            let from = project(fixations[current - 1].1);
+            let from = project(look_at_point(fixations[current - 1].1, t));
             let s = ((t - start) / saccade_s) as f32;
             gaze = GazePoint::new(
                 from.x + (gaze.x - from.x) * s,
@@ -321,13 +426,10 @@ pub fn generate_clip(
         let pose = hand_pose(wrist, rotation, aperture, hand);
         let mut object_positions: Vec<Point3<f64>> =
             scene.objects.iter().map(|o| o.position).collect();
-        let carried = t >= grasped_s && released_s.is_none_or(|r| t < r);
-        if carried {
-            object_positions[scene.target] = wrist + rotation * GRASP_OFFSET;
-        } else if released_s.is_some_and(|r| t >= r) {
-            object_positions[scene.target] = plate_centre - Vector3::new(0.0, 0.0, 0.004);
-        }
-        let gaze = if camera.size.contains(gaze.point) {
+        object_positions[scene.target] = object_at(t);
+        // The first look (and the saccade leaving it) carries no intention.
+        let on_task = t >= gaze_to_target_s + saccade_s;
+        let gaze = if on_task && camera.size.contains(gaze.point) {
             gaze
         } else {
             GazeLabel::MISSING
@@ -343,11 +445,17 @@ pub fn generate_clip(
         scene,
         hand,
         frames,
-        hand_at_target_s,
-        hand_at_plate_s,
-        gaze_to_target_s,
-        gaze_to_plate_s,
+        timeline,
+        fps: config.fps,
     })
+}
+
+/// What the eyes fixate.
+#[derive(Clone, Copy, Debug)]
+enum Look {
+    Point(Point3<f64>),
+    /// The named object wherever it is now (it moves once lifted).
+    NamedObject,
 }
 
 fn interpolate(keys: &[Key], t: f64) -> (Point3<f64>, f64) {
@@ -365,6 +473,52 @@ fn interpolate(keys: &[Key], t: f64) -> (Point3<f64>, f64) {
 }
 
 impl HumanClip {
+    /// The phase of frame `t`.
+    pub fn phase(&self, t: usize) -> ClipPhase {
+        let s = t as f64 / self.fps;
+        let tl = &self.timeline;
+        if s < tl.gaze_to_target_s {
+            ClipPhase::FirstLook
+        } else if s < tl.movement_onset_s {
+            ClipPhase::Intention
+        } else if s < tl.lift_off_s {
+            ClipPhase::Reaching
+        } else if tl.placing_s.is_none_or(|p| s < p) {
+            ClipPhase::Carrying
+        } else {
+            ClipPhase::Placing
+        }
+    }
+
+    /// Pixel of a world point in frame `t`'s image (None behind the camera).
+    pub fn project(
+        &self,
+        t: usize,
+        camera: &PinholeIntrinsics,
+        p: Point3<f64>,
+    ) -> Option<GazePoint> {
+        let frame = &self.frames[t.min(self.frames.len() - 1)];
+        camera.project(&(frame.world_from_camera.inverse() * p))
+    }
+
+    /// Pixel of the named object in frame `t`.
+    pub fn named_object_pixel(&self, t: usize, camera: &PinholeIntrinsics) -> Option<GazePoint> {
+        let frame = &self.frames[t.min(self.frames.len() - 1)];
+        self.project(t, camera, frame.object_positions[self.scene.target])
+    }
+
+    /// The instruction-free guess of frame `t`: the pixel of the object nearest to the
+    /// hand's grasp point (in 3-D), whatever the instruction names.
+    pub fn nearest_object_pixel(&self, t: usize, camera: &PinholeIntrinsics) -> Option<GazePoint> {
+        let frame = &self.frames[t.min(self.frames.len() - 1)];
+        let grip = frame.hand.wrist_position + frame.hand.wrist_rotation * GRASP_OFFSET;
+        let nearest = frame
+            .object_positions
+            .iter()
+            .min_by(|a, b| (*a - grip).norm().total_cmp(&(*b - grip).norm()))?;
+        self.project(t, camera, *nearest)
+    }
+
     /// The head-camera image of frame `t`.
     pub fn render(&self, t: usize, renderer: &mut Renderer) -> Image {
         let frame = &self.frames[t.min(self.frames.len() - 1)];

@@ -97,6 +97,13 @@ impl RobotSim {
         }
     }
 
+    /// Whether a gripper holds the instructed object.
+    pub fn holds_target(&self) -> bool {
+        self.attached
+            .iter()
+            .any(|a| a.is_some_and(|(object, _)| object == self.scene.target))
+    }
+
     pub fn scene(&self) -> &Scene {
         &self.scene
     }

@@ -52,6 +52,7 @@ impl GazeWorld {
             execute_steps: config.execute_steps,
             max_steps: config.max_steps,
             sim: SimConfig::default(),
+            oracle_intention: false,
         }
     }
 
@@ -69,7 +70,8 @@ impl GazeWorld {
         let mut renderer = Self::renderer(config)?;
         let camera: PinholeIntrinsics = *renderer.intrinsics();
         let demo_config = HumanDemoConfig {
-            gaze_lead_s: (config.gaze_lead_s[0], config.gaze_lead_s[1]),
+            first_look_s: (config.first_look_s[0], config.first_look_s[1]),
+            eye_hand_latency_s: (config.eye_hand_latency_s[0], config.eye_hand_latency_s[1]),
             ..HumanDemoConfig::default()
         };
         let total = config.human_on_task_clips + config.human_wild_clips + config.robot_demos;

@@ -3,7 +3,7 @@
 
 use vlia_core::{GazePoint, ImageSize, LayoutKind};
 use vlia_sim::eval::ClosedLoopConfig;
-use vlia_sim::human_demo::{HumanClip, HumanDemoConfig, generate_clip};
+use vlia_sim::human_demo::{ClipPhase, HumanClip, HumanDemoConfig, generate_clip};
 use vlia_sim::render::Renderer;
 use vlia_sim::robot_demo::record_robot_demo;
 use vlia_sim::scene::Audience;
@@ -12,64 +12,200 @@ fn renderer() -> Renderer {
     Renderer::new(ImageSize::new(64, 64).unwrap(), vlia_sim::CAMERA_FOV_DEG).unwrap()
 }
 
-/// Projected centre of the instructed object's starting position in frame `k`.
-fn target_pixel(clip: &HumanClip, k: usize, r: &Renderer) -> GazePoint {
-    let camera_from_world = clip.frames[k].world_from_camera.inverse();
-    r.intrinsics()
-        .project(&(camera_from_world * clip.scene.target_object().position))
-        .unwrap()
+fn calm() -> HumanDemoConfig {
+    // No blinks: they mask frames at random and are tested on their own.
+    HumanDemoConfig {
+        blink_rate_hz: 0.0,
+        ..HumanDemoConfig::default()
+    }
 }
 
-/// Seconds from the first frame whose valid gaze is within 2 px of the target to the
-/// hand's arrival, and the mean gaze error over the fixation.
-fn measured_lead(clip: &HumanClip, r: &Renderer, fps: f64) -> (f64, f32) {
-    let arrive = (clip.hand_at_target_s * fps).round() as usize;
-    let first = (0..clip.frames.len())
-        .find(|&k| {
-            let g = clip.frames[k].gaze;
-            k as f64 / fps >= clip.gaze_to_target_s
-                && g.valid
-                && g.point.distance(target_pixel(clip, k, r)) < 2.0
-        })
-        .expect("the eyes reach the target");
-    let errors: Vec<f32> = (first..=arrive)
-        .filter(|&k| clip.frames[k].gaze.valid)
-        .map(|k| clip.frames[k].gaze.point.distance(target_pixel(clip, k, r)))
-        .collect();
-    // Without blinks, every label of the fixation survives the filter.
-    assert_eq!(
-        errors.len(),
-        arrive - first + 1,
-        "labels masked during the fixation ({first}..={arrive})"
-    );
-    (
-        clip.hand_at_target_s - first as f64 / fps,
-        errors.iter().sum::<f32>() / errors.len() as f32,
-    )
+fn clips(audience: Audience, config: &HumanDemoConfig, n: u64) -> Vec<HumanClip> {
+    let r = renderer();
+    (0..n)
+        .map(|seed| generate_clip(seed, audience, r.intrinsics(), config).unwrap())
+        .collect()
+}
+
+fn mean(v: &[f32]) -> f32 {
+    v.iter().sum::<f32>() / v.len().max(1) as f32
 }
 
 #[test]
-fn gaze_fixates_the_target_before_the_hand_arrives() {
+fn intention_frames_show_the_named_object_and_no_instruction_free_guess_matches() {
     let r = renderer();
-    for lead in [(0.3, 0.5), (0.8, 0.9)] {
-        // No blinks here: they mask frames at random and are tested on their own.
-        let config = HumanDemoConfig {
-            gaze_lead_s: lead,
-            blink_rate_hz: 0.0,
-            ..HumanDemoConfig::default()
-        };
-        for seed in 0..20 {
-            let clip = generate_clip(seed, Audience::HumanOnTask, r.intrinsics(), &config).unwrap();
-            let (measured, error) = measured_lead(&clip, &r, config.fps);
-            // The label arrives one saccade (40 ms) plus at most a frame after the eyes
-            // start moving, and the lead is measured in whole frames.
-            assert!(
-                measured >= lead.0 - 0.1 && measured <= lead.1 + 0.04,
-                "seed {seed}: lead {measured} for {lead:?}"
-            );
-            assert!(error < 1.0, "seed {seed}: mean fixation error {error} px");
+    let camera = r.intrinsics();
+    let centre = GazePoint::new(32.0, 32.0);
+    for audience in [Audience::HumanOnTask, Audience::HumanWild] {
+        let (mut named, mut nearest, mut middle) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut frames, mut nearest_is_named) = (0, 0);
+        for clip in clips(audience, &HumanDemoConfig::default(), 100) {
+            for k in 0..clip.frames.len() {
+                if clip.phase(k) != ClipPhase::Intention {
+                    continue;
+                }
+                frames += 1;
+                let g = clip.frames[k].gaze;
+                if !g.valid {
+                    continue;
+                }
+                let (object, guess) = (
+                    clip.named_object_pixel(k, camera).unwrap(),
+                    clip.nearest_object_pixel(k, camera).unwrap(),
+                );
+                nearest_is_named += usize::from(object == guess);
+                named.push(g.point.distance(object));
+                nearest.push(g.point.distance(guess));
+                middle.push(g.point.distance(centre));
+            }
+        }
+        let valid = named.len() as f32 / frames as f32;
+        let lucky = nearest_is_named as f32 / named.len() as f32;
+        let close = named.iter().filter(|&&d| d <= 3.0).count() as f32 / named.len() as f32;
+        let (named, nearest, middle) = (mean(&named), mean(&nearest), mean(&middle));
+        println!(
+            "{audience:?}: {frames} intention frames, {:.1}% with a label, {:.1}% of those within 3 px \
+             of the named object; mean distance to the label: named object {named:.2} px, \
+             nearest object to the hand {nearest:.2} px (it is the named one in {:.1}%), \
+             image centre {middle:.2} px",
+            100.0 * valid,
+            100.0 * close,
+            100.0 * lucky
+        );
+        assert!(
+            close >= 0.9,
+            "{audience:?}: only {close} of intention labels on the object"
+        );
+        assert!(
+            nearest >= 3.0 * named && middle >= 3.0 * named,
+            "{audience:?}: an instruction-free guess is too good: nearest {nearest}, centre {middle}, named {named}"
+        );
+    }
+}
+
+#[test]
+fn the_eyes_wait_on_the_object_and_reach_it_before_a_third_of_the_hand_path() {
+    let r = renderer();
+    let camera = r.intrinsics();
+    let config = calm();
+    for clip in clips(Audience::HumanOnTask, &config, 40) {
+        let tl = clip.timeline;
+        let first_on_object = (0..clip.frames.len())
+            .find(|&k| {
+                let g = clip.frames[k].gaze;
+                g.valid
+                    && g.point
+                        .distance(clip.named_object_pixel(k, camera).unwrap())
+                        <= 3.0
+            })
+            .expect("the eyes reach the object");
+        let t_eyes = first_on_object as f64 / config.fps;
+        // The label lands one saccade (40 ms), one eye-tracker sample (the I-VT filter's
+        // velocity looks at neighbours) and at most a video frame after the eyes leave.
+        assert!(
+            t_eyes <= tl.gaze_to_target_s + 0.04 + 1.0 / config.gaze_hz + 1.0 / config.fps + 1e-9,
+            "the label lands {} s after the saccade starts",
+            t_eyes - tl.gaze_to_target_s
+        );
+        let latency = tl.movement_onset_s - tl.gaze_to_target_s;
+        assert!(
+            (config.eye_hand_latency_s.0..=config.eye_hand_latency_s.1).contains(&latency),
+            "{latency}"
+        );
+        // How far the wrist has gone along its reach when the eyes are on the object.
+        let rest = clip.frames[0].hand.wrist_position;
+        let at_target = (tl.hand_at_target_s * config.fps).round() as usize;
+        let path = (clip.frames[at_target].hand.wrist_position - rest).norm();
+        let covered = (clip.frames[first_on_object].hand.wrist_position - rest).norm();
+        assert!(covered < path / 3.0, "covered {covered} of {path}");
+        // No label before the eyes are on the task.
+        for k in 0..clip.frames.len() {
+            if clip.phase(k) == ClipPhase::FirstLook {
+                assert!(
+                    !clip.frames[k].gaze.valid,
+                    "first-look frame {k} has a label"
+                );
+            }
         }
     }
+}
+
+#[test]
+fn the_eyes_leave_at_lift_off_for_the_plate_and_arrive_before_the_object() {
+    let r = renderer();
+    let camera = r.intrinsics();
+    let config = calm();
+    for clip in clips(Audience::HumanOnTask, &config, 30) {
+        let tl = clip.timeline;
+        let lift = (tl.lift_off_s * config.fps).ceil() as usize;
+        let arrive = (tl.hand_at_plate_s.expect("on-task clips place") * config.fps) as usize;
+        // From two frames after lift-off (past the saccade) to the release, the valid
+        // labels are on the plate.
+        for k in lift + 2..clip.frames.len() {
+            let g = clip.frames[k].gaze;
+            if g.valid {
+                let plate = clip.project(k, camera, clip.scene.plate).unwrap();
+                assert!(
+                    g.point.distance(plate) < 1.5,
+                    "frame {k}: {:?} vs {plate:?}",
+                    g.point
+                );
+            }
+        }
+        assert!(lift + 2 < arrive, "the eyes arrive before the object");
+    }
+}
+
+#[test]
+fn no_label_points_at_the_empty_start_spot_of_a_carried_object() {
+    let r = renderer();
+    let camera = r.intrinsics();
+    let mut carried_frames = 0;
+    for audience in [Audience::HumanOnTask, Audience::HumanWild] {
+        for clip in clips(audience, &calm(), 60) {
+            let start = clip.scene.target_object().position;
+            for k in 0..clip.frames.len() {
+                if !matches!(clip.phase(k), ClipPhase::Carrying | ClipPhase::Placing) {
+                    continue;
+                }
+                let g = clip.frames[k].gaze;
+                let spot = clip.project(k, camera, start).unwrap();
+                let object = clip.named_object_pixel(k, camera).unwrap();
+                if !g.valid || object.distance(spot) < 6.0 {
+                    continue; // the object has not left its spot yet
+                }
+                carried_frames += 1;
+                assert!(
+                    g.point.distance(spot) > 3.0,
+                    "{audience:?} seed {:?} frame {k}: the label points at the empty spot",
+                    clip.scene.instruction
+                );
+            }
+        }
+    }
+    assert!(carried_frames > 500, "{carried_frames}");
+}
+
+#[test]
+fn in_a_pick_up_the_eyes_follow_the_lifted_object() {
+    let r = renderer();
+    let camera = r.intrinsics();
+    let mut checked = 0;
+    for clip in clips(Audience::HumanWild, &calm(), 40) {
+        if clip.timeline.placing_s.is_some() {
+            continue;
+        }
+        let lift = (clip.timeline.lift_off_s * clip.fps).ceil() as usize;
+        for k in lift + 2..clip.frames.len() {
+            let g = clip.frames[k].gaze;
+            if g.valid {
+                let object = clip.named_object_pixel(k, camera).unwrap();
+                assert!(g.point.distance(object) < 2.0, "frame {k}");
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 50, "{checked}");
 }
 
 #[test]
@@ -79,46 +215,21 @@ fn blinks_and_saccades_are_masked_out() {
         blink_rate_hz: 2.0,
         ..HumanDemoConfig::default()
     };
-    let calm = HumanDemoConfig {
-        blink_rate_hz: 0.0,
-        ..HumanDemoConfig::default()
-    };
     let invalid = |config: &HumanDemoConfig| -> usize {
         (0..10)
             .map(|seed| generate_clip(seed, Audience::HumanOnTask, r.intrinsics(), config).unwrap())
-            .map(|c| c.frames.iter().filter(|f| !f.gaze.valid).count())
+            .map(|c| {
+                (0..c.frames.len())
+                    .filter(|&k| c.phase(k) != ClipPhase::FirstLook && !c.frames[k].gaze.valid)
+                    .count()
+            })
             .sum()
     };
-    let (with_blinks, without) = (invalid(&blinky), invalid(&calm));
-    // Without blinks only the frames at the (two or three) saccades of each clip drop out.
-    assert!(without > 0 && without <= 10 * 3 * 2, "{without}");
+    let (with_blinks, without) = (invalid(&blinky), invalid(&calm()));
+    // Without blinks only the frames at the one or two saccades after the first look drop
+    // out.
+    assert!(without > 0 && without <= 10 * 2 * 2, "{without}");
     assert!(with_blinks > 2 * without, "{with_blinks} vs {without}");
-}
-
-#[test]
-fn gaze_moves_to_the_plate_before_placing() {
-    let r = renderer();
-    let config = HumanDemoConfig::default();
-    for seed in 0..10 {
-        let clip = generate_clip(seed, Audience::HumanOnTask, r.intrinsics(), &config).unwrap();
-        let at_plate = clip.hand_at_plate_s.expect("on-task clips place");
-        let k = (at_plate * config.fps).floor() as usize;
-        let camera_from_world = clip.frames[k].world_from_camera.inverse();
-        let plate = r
-            .intrinsics()
-            .project(&(camera_from_world * clip.scene.plate))
-            .unwrap();
-        let g = (k.saturating_sub(3)..=k)
-            .map(|j| clip.frames[j].gaze)
-            .find(|g| g.valid)
-            .expect("a valid label near placing");
-        assert!(
-            g.point.distance(plate) < 1.5,
-            "seed {seed}: {:?} vs plate {plate:?}",
-            g.point
-        );
-        assert!(clip.gaze_to_plate_s.unwrap() < at_plate);
-    }
 }
 
 #[test]

@@ -57,6 +57,7 @@ fn without_inference_settings(mut c: ExperimentConfig) -> ExperimentConfig {
     let defaults = ModelConfig::default();
     c.model.cot = defaults.cot;
     c.model.euler_steps = defaults.euler_steps;
+    c.model.intention_decode = defaults.intention_decode;
     c.eval = Default::default();
     c.run.name.clear();
     c

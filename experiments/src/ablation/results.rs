@@ -6,7 +6,8 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use vlia_core::config::{ExperimentConfig, IntentionHeadConfig};
+use vlia_core::config::{ExperimentConfig, IntentionDecode, IntentionHeadConfig};
+use vlia_sim::human_demo::ClipPhase;
 
 use crate::ablation::config::AblationConfig;
 use crate::error::{ExperimentError, Result};
@@ -23,6 +24,69 @@ pub struct VariantResult {
     pub checkpoint: PathBuf,
     pub figure_dir: PathBuf,
     pub report: EvalReport,
+    /// The headline figures, flat, for scripts.
+    pub summary: VariantSummary,
+}
+
+/// A variant's headline figures; `null` where one does not apply (no intention head,
+/// CoT off, an oracle intention). Percentages are of the image diagonal, rates are
+/// fractions in [0, 1].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VariantSummary {
+    /// Held-out human gaze error on intention frames, with the variant's
+    /// `model.intention_decode`, and with each decoding.
+    pub gaze_error_intention_pct: Option<f64>,
+    pub gaze_error_intention_argmax_pct: Option<f64>,
+    pub gaze_error_intention_expected_pct: Option<f64>,
+    pub centre_guess_intention_pct: Option<f64>,
+    pub nearest_object_intention_pct: Option<f64>,
+    pub gaze_error_all_pct: Option<f64>,
+    pub centre_guess_all_pct: Option<f64>,
+    pub counterfactual_following: Option<f64>,
+    pub counterfactual_chance: Option<f64>,
+    pub transfer_median_pct: Option<f64>,
+    /// `success_id`, `success_ood_position`, ...: one per evaluated split.
+    #[serde(flatten)]
+    pub success: std::collections::BTreeMap<String, Option<f64>>,
+}
+
+impl VariantSummary {
+    pub fn of(config: &ExperimentConfig, report: &EvalReport) -> Self {
+        let o = &report.offline;
+        let intention = o.phase(ClipPhase::Intention.name());
+        let all = o.phase("all");
+        let decoded = |g: Option<&crate::evaluation::offline::PhaseGaze>| {
+            g.and_then(|g| match config.model.intention_decode {
+                IntentionDecode::Argmax => g.argmax_pct,
+                IntentionDecode::Expected => g.expected_pct,
+            })
+        };
+        VariantSummary {
+            gaze_error_intention_pct: decoded(intention),
+            gaze_error_intention_argmax_pct: intention.and_then(|g| g.argmax_pct),
+            gaze_error_intention_expected_pct: intention.and_then(|g| g.expected_pct),
+            centre_guess_intention_pct: intention.and_then(|g| g.centre_pct),
+            nearest_object_intention_pct: intention.and_then(|g| g.nearest_object_pct),
+            gaze_error_all_pct: decoded(all),
+            centre_guess_all_pct: all.and_then(|g| g.centre_pct),
+            counterfactual_following: report.counterfactual.as_ref().map(|c| c.followed.rate),
+            counterfactual_chance: report.counterfactual.as_ref().map(|c| c.chance),
+            transfer_median_pct: report
+                .intention_transfer
+                .as_ref()
+                .map(|t| t.median_error_percent),
+            success: report
+                .closed_loop
+                .iter()
+                .map(|s| {
+                    (
+                        format!("success_{}", s.split.to_lowercase().replace('-', "_")),
+                        Some(s.success.rate),
+                    )
+                })
+                .collect(),
+        }
+    }
 }
 
 /// How long one training took (`None` when a finished run was reused).
@@ -32,6 +96,64 @@ pub struct JobTiming {
     pub used_by: Vec<String>,
     pub steps: usize,
     pub seconds: Option<f64>,
+}
+
+/// One learning gate of issue 9: a figure of the `ours` row against its target.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Gate {
+    pub what: String,
+    pub measured: Option<f64>,
+    /// "<= 5" or ">= 0.8".
+    pub target: String,
+    pub passed: bool,
+}
+
+/// The gates the `ours` row must pass (those of the quick preset, and ID success for
+/// any preset); an unmeasured figure fails its gate.
+pub fn gates(rows: &[VariantResult]) -> Vec<Gate> {
+    let Some(ours) = rows.iter().find(|v| v.name == "ours") else {
+        return Vec::new();
+    };
+    let m = &ours.summary;
+    let at_most = |what: &str, measured: Option<f64>, limit: f64| Gate {
+        what: what.to_string(),
+        measured,
+        target: format!("<= {limit}"),
+        passed: measured.is_some_and(|v| v <= limit),
+    };
+    let at_least = |what: &str, measured: Option<f64>, limit: f64| Gate {
+        what: what.to_string(),
+        measured,
+        target: format!(">= {limit}"),
+        passed: measured.is_some_and(|v| v >= limit),
+    };
+    let ratio = match (m.gaze_error_intention_pct, m.centre_guess_intention_pct) {
+        (Some(g), Some(c)) if c > 0.0 => Some(g / c),
+        _ => None,
+    };
+    vec![
+        at_most(
+            "gaze error on intention frames, % of the diagonal",
+            m.gaze_error_intention_pct,
+            5.0,
+        ),
+        at_most("gaze error on intention frames / centre guess", ratio, 0.4),
+        at_least(
+            "counterfactual following, share of scenes",
+            m.counterfactual_following,
+            0.8,
+        ),
+        at_most(
+            "intention transfer median, % of the diagonal",
+            m.transfer_median_pct,
+            8.0,
+        ),
+        at_least(
+            "ID success rate (the full preset's gate)",
+            m.success.get("success_id").copied().flatten(),
+            0.5,
+        ),
+    ]
 }
 
 /// `results.json`.
@@ -46,6 +168,8 @@ pub struct AblationResults {
     pub jobs: usize,
     pub trainings: Vec<JobTiming>,
     pub variants: Vec<VariantResult>,
+    /// The learning gates of the `ours` row.
+    pub gates: Vec<Gate>,
 }
 
 const COLUMNS: [&str; 4] = ["ID", "OOD-Position", "OOD-Object", "OOD-Scene"];
@@ -78,8 +202,13 @@ fn describe(v: &VariantResult) -> String {
         .iter()
         .find(|e| e.name == vlia_embodiments::aloha::NAME)
         .map_or("?", |e| e.layout.as_str());
+    let oracle = if c.eval.oracle_intention {
+        "; closed loop with the oracle intention as CoT tokens"
+    } else {
+        ""
+    };
     format!(
-        "{}; post-train human share {}; {head}; CoT {}; ALOHA {layout}",
+        "{}; post-train human share {}; {head}; CoT {}; ALOHA {layout}{oracle}",
         if v.pretrained {
             "pre-trained on human data"
         } else {
@@ -130,19 +259,42 @@ fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
             cells.join(" | ")
         ));
     }
-    s.push_str("\nOffline, on held-out on-task human clips (gaze error in % of the image diagonal; the centre guess always answers the image centre):\n\n| variant | gaze error | centre guess | fingertip | wrist | wrist rotation |\n|---|---|---|---|---|---|\n");
+    s.push_str("\nOffline, on held-out on-task human clips: gaze error in % of the image diagonal on the labelled *intention* frames (eyes on the named object, hand not yet moving) and on all labelled frames, next to two guesses that never read the instruction (the image centre; the object nearest to the hand). The model column uses the variant's `model.intention_decode` (argmax / expected value in brackets).\n\n| variant | gaze, intention frames | centre guess | nearest object | gaze, all frames | centre guess | fingertip | wrist | wrist rotation |\n|---|---|---|---|---|---|---|---|---|\n");
     for v in &results.variants {
         let o = &v.report.offline;
+        let m = &v.summary;
         let pct = |x: Option<f64>| x.map_or("n/a".to_string(), |x| format!("{x:.1}%"));
+        let both = match (
+            m.gaze_error_intention_argmax_pct,
+            m.gaze_error_intention_expected_pct,
+        ) {
+            (Some(a), Some(e)) => format!(" ({a:.1} / {e:.1})"),
+            _ => String::new(),
+        };
         s.push_str(&format!(
-            "| {} | {} | {} | {:.2} cm | {:.2} cm | {:.1} deg |\n",
+            "| {} | {}{both} | {} | {} | {} | {} | {:.2} cm | {:.2} cm | {:.1} deg |\n",
             v.name,
-            pct(o.gaze_error_percent),
-            pct(o.centre_gaze_error_percent),
+            pct(m.gaze_error_intention_pct),
+            pct(m.centre_guess_intention_pct),
+            pct(m.nearest_object_intention_pct),
+            pct(m.gaze_error_all_pct),
+            pct(m.centre_guess_all_pct),
             o.fingertip_error_cm,
             o.wrist_error_cm,
             o.wrist_rotation_error_deg
         ));
+    }
+    if !results.gates.is_empty() {
+        s.push_str("\nLearning gates of the `ours` row (issue 9; the ID-success gate belongs to the full preset):\n\n| gate | measured | target | |\n|---|---|---|---|\n");
+        for g in &results.gates {
+            s.push_str(&format!(
+                "| {} | {} | {} | {} |\n",
+                g.what,
+                g.measured.map_or("n/a".to_string(), |v| format!("{v:.3}")),
+                g.target,
+                if g.passed { "passed" } else { "missed" }
+            ));
+        }
     }
     s.push_str("\nVariants:\n\n");
     for v in &results.variants {
@@ -188,6 +340,7 @@ pub fn write(
         jobs,
         trainings: timing.to_vec(),
         variants: rows.to_vec(),
+        gates: gates(rows),
     };
     let md_path = root.join("results.md");
     let json_path = root.join("results.json");

@@ -17,7 +17,7 @@ use vlia_heads::vlia::Vlia;
 
 use crate::ablation::config::{AblationConfig, slug};
 use crate::ablation::plan::{TrainJob, VariantPlan, plan};
-use crate::ablation::results::{self, JobTiming, VariantResult};
+use crate::ablation::results::{self, JobTiming, VariantResult, VariantSummary};
 use crate::error::{ExperimentError, Result};
 use crate::evaluation::closed_loop::TABLE_SPLITS;
 use crate::evaluation::report::eval_weights;
@@ -218,6 +218,7 @@ fn evaluate_variant(
         pretrained: variant.pretrain.is_some(),
         checkpoint: weights.checkpoint.clone(),
         figure_dir,
+        summary: VariantSummary::of(&variant.config, &report),
         report,
     })
 }

@@ -9,7 +9,7 @@ use vlia_core::normalization::DatasetStats;
 use vlia_core::{ImageSize, Policy};
 use vlia_heads::policy::VliaPolicy;
 use vlia_heads::vlia::Vlia;
-use vlia_sim::eval::{SplitResult, evaluate_split};
+use vlia_sim::eval::{ClosedLoopConfig, SplitResult, evaluate_split};
 use vlia_sim::scene::Split;
 use vlia_sim::world::GazeWorld;
 
@@ -67,6 +67,7 @@ pub fn policy(
     );
     policy.cot = cot;
     policy.delta_actions = setup.config.data.delta_actions;
+    policy.intention_decode = setup.config.model.intention_decode;
     policy
 }
 
@@ -90,7 +91,10 @@ pub fn run_splits(
     on_episode: &mut dyn FnMut(),
 ) -> Result<Vec<SplitResult>> {
     let config = &setup.config;
-    let closed_loop = GazeWorld::closed_loop(&config.world);
+    let closed_loop = ClosedLoopConfig {
+        oracle_intention: config.eval.oracle_intention,
+        ..GazeWorld::closed_loop(&config.world)
+    };
     let mut renderer = GazeWorld::renderer(&config.world)?;
     let mut results = Vec::new();
     for &split in splits {

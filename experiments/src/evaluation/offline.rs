@@ -1,6 +1,11 @@
 //! Offline metrics on held-out on-task human clips, the paper's three numbers: gaze error
 //! (pixels and % of the image diagonal), fingertip and wrist position error (cm) and
 //! wrist rotation error (degrees), each over the whole predicted chunk.
+//!
+//! Gaze error is also given per clip phase, next to two baselines that never read the
+//! instruction: the image centre, and the object nearest to the hand. The headline is
+//! the *intention* phase (eyes on the named object, hand not yet moving), where only the
+//! instruction can tell where the gaze is.
 
 use burn::prelude::*;
 use rand::SeedableRng;
@@ -14,7 +19,8 @@ use vlia_core::gaze::gaze_error_percent;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::rotation::{Rot6d, geodesic_angle_deg};
 use vlia_core::{Batch, GazePoint, Hand, Sample, UNIFIED_DIM, UnifiedVector};
-use vlia_heads::vlia::{Vlia, normal_tensor};
+use vlia_heads::vlia::{IntentionChoice, Vlia, normal_tensor};
+use vlia_sim::human_demo::ClipPhase;
 use vlia_sim::world::{GazeWorld, Source};
 
 use crate::error::{ExperimentError, Result};
@@ -27,9 +33,29 @@ pub struct FramePrediction {
     pub clip: usize,
     pub frame: usize,
     pub sample: Sample,
+    pub phase: ClipPhase,
+    /// The instruction-free guess: the object nearest to the hand.
+    pub nearest_object: Option<GazePoint>,
+    /// The predicted gaze: the argmax tokens' bin centre, and the expected point.
     pub gaze: Option<GazePoint>,
+    pub gaze_expected: Option<GazePoint>,
     /// Unnormalised unified action chunk.
     pub actions: Vec<UnifiedVector>,
+}
+
+/// Gaze error over the labelled frames of one phase (or of all frames), in % of the
+/// image diagonal, with the instruction-free baselines on the same frames.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhaseGaze {
+    /// A phase name, or "all".
+    pub phase: String,
+    pub frames: usize,
+    /// The model, argmax decoding.
+    pub argmax_pct: Option<f64>,
+    /// The model, expected-value decoding.
+    pub expected_pct: Option<f64>,
+    pub centre_pct: Option<f64>,
+    pub nearest_object_pct: Option<f64>,
 }
 
 /// Means over held-out frames.
@@ -42,6 +68,8 @@ pub struct OfflineMetrics {
     pub gaze_error_percent: Option<f64>,
     /// The same error for always answering the image centre (the baseline to beat).
     pub centre_gaze_error_percent: Option<f64>,
+    /// Per phase (those with labelled frames), then "all".
+    pub gaze_by_phase: Vec<PhaseGaze>,
     pub fingertip_error_cm: f64,
     pub wrist_error_cm: f64,
     pub wrist_rotation_error_deg: f64,
@@ -90,6 +118,7 @@ pub fn predict(
             frames.push((clip, t, sample));
         }
     }
+    let camera = *GazeWorld::renderer(&config.world)?.intrinsics();
     let mut rng = StdRng::seed_from_u64(config.eval.seed);
     let masks = setup.delta_masks();
     let none = vlia_core::ActionMask::NONE;
@@ -107,7 +136,14 @@ pub fn predict(
             [chunk.len(), config.model.horizon, UNIFIED_DIM],
             device,
         );
-        let result = model.infer(&inputs, &setup.settings, cot, noise, None, &mut rng);
+        let result = model.infer(
+            &inputs,
+            &setup.settings,
+            cot,
+            noise,
+            &IntentionChoice::Greedy,
+            &mut rng,
+        );
         let values: Vec<f32> = result
             .actions
             .into_data()
@@ -116,12 +152,16 @@ pub fn predict(
             .map_err(|e| ExperimentError::Invalid(format!("{e:?}")))?;
         let per_sample = config.model.horizon * UNIFIED_DIM;
         for (i, (clip, t, sample)) in chunk.iter().enumerate() {
-            let gaze = match result.intention.get(i) {
-                Some(tokens) if !tokens.is_empty() => {
-                    Some(setup.builder.head.decode(tokens, sample.image.size())?)
-                }
-                _ => None,
-            };
+            let size = sample.image.size();
+            let (gaze, gaze_expected) =
+                match (result.intention.get(i), result.intention_probs.get(i)) {
+                    (Some(tokens), Some(probs)) if !tokens.is_empty() => (
+                        Some(setup.builder.head.decode(tokens, size)?),
+                        Some(setup.builder.head.decode_expected(probs, size)?),
+                    ),
+                    _ => (None, None),
+                };
+            let clip_data = &world.on_task[*clip].clip;
             let human = stats.get(&sample.embodiment)?;
             let mut actions = Vec::with_capacity(config.model.horizon);
             for step in values[i * per_sample..(i + 1) * per_sample].chunks_exact(UNIFIED_DIM) {
@@ -135,7 +175,10 @@ pub fn predict(
                 clip: *clip,
                 frame: *t,
                 sample: sample.clone(),
+                phase: clip_data.phase(*t),
+                nearest_object: clip_data.nearest_object_pixel(*t, &camera),
                 gaze,
+                gaze_expected,
                 actions,
             });
         }
@@ -151,27 +194,45 @@ fn distance(a: &[f32], b: &[f32]) -> f64 {
         .sqrt()
 }
 
+/// Gaze errors over the labelled frames of `predictions`, for the model and baselines.
+fn phase_gaze(name: &str, predictions: &[&FramePrediction]) -> PhaseGaze {
+    let labelled: Vec<&&FramePrediction> =
+        predictions.iter().filter(|p| p.sample.gaze.valid).collect();
+    let mean_of = |guess: &dyn Fn(&FramePrediction) -> Option<GazePoint>| -> Option<f64> {
+        let errors: Vec<f64> = labelled
+            .iter()
+            .filter_map(|p| {
+                guess(p).map(|g| {
+                    f64::from(gaze_error_percent(
+                        g,
+                        p.sample.gaze.point,
+                        p.sample.image.size(),
+                    ))
+                })
+            })
+            .collect();
+        (!errors.is_empty()).then(|| errors.iter().sum::<f64>() / errors.len() as f64)
+    };
+    PhaseGaze {
+        phase: name.to_string(),
+        frames: labelled.len(),
+        argmax_pct: mean_of(&|p| p.gaze),
+        expected_pct: mean_of(&|p| p.gaze_expected),
+        centre_pct: mean_of(&|p| {
+            let size = p.sample.image.size();
+            Some(GazePoint::new(
+                size.width as f32 / 2.0,
+                size.height as f32 / 2.0,
+            ))
+        }),
+        nearest_object_pct: mean_of(&|p| p.nearest_object),
+    }
+}
+
 /// The metrics of a set of predictions (positions are in metres in the unified layout).
 pub fn metrics(predictions: &[FramePrediction]) -> Result<OfflineMetrics> {
-    let mut gaze = Vec::new();
-    let mut centre = Vec::new();
     let (mut tips, mut wrists, mut rotations) = (Vec::new(), Vec::new(), Vec::new());
     for p in predictions {
-        let size = p.sample.image.size();
-        if p.sample.gaze.valid {
-            let centre_point = GazePoint::new(size.width as f32 / 2.0, size.height as f32 / 2.0);
-            centre.push(f64::from(gaze_error_percent(
-                centre_point,
-                p.sample.gaze.point,
-                size,
-            )));
-            if let Some(g) = p.gaze {
-                gaze.push((
-                    f64::from(g.distance(p.sample.gaze.point)),
-                    f64::from(gaze_error_percent(g, p.sample.gaze.point, size)),
-                ));
-            }
-        }
         for (step, (pred, truth)) in p.actions.iter().zip(&p.sample.actions).enumerate() {
             let hands = p.sample.hand_masks[step];
             for hand in Hand::BOTH.into_iter().filter(|&h| hands.is_present(h)) {
@@ -188,17 +249,43 @@ pub fn metrics(predictions: &[FramePrediction]) -> Result<OfflineMetrics> {
             }
         }
     }
+    let mut gaze_by_phase: Vec<PhaseGaze> = ClipPhase::ALL
+        .iter()
+        .map(|&phase| {
+            let frames: Vec<&FramePrediction> =
+                predictions.iter().filter(|p| p.phase == phase).collect();
+            phase_gaze(phase.name(), &frames)
+        })
+        .filter(|g| g.frames > 0)
+        .collect();
+    let all = phase_gaze("all", &predictions.iter().collect::<Vec<_>>());
+    let gaze_px: Vec<f64> = predictions
+        .iter()
+        .filter(|p| p.sample.gaze.valid)
+        .filter_map(|p| p.gaze.map(|g| f64::from(g.distance(p.sample.gaze.point))))
+        .collect();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let gaze_px: Vec<f64> = gaze.iter().map(|g| g.0).collect();
-    let gaze_pct: Vec<f64> = gaze.iter().map(|g| g.1).collect();
-    Ok(OfflineMetrics {
+    let metrics = OfflineMetrics {
         frames: predictions.len(),
-        gaze_frames: centre.len(),
-        gaze_error_px: (!gaze.is_empty()).then(|| mean(&gaze_px)),
-        gaze_error_percent: (!gaze.is_empty()).then(|| mean(&gaze_pct)),
-        centre_gaze_error_percent: (!centre.is_empty()).then(|| mean(&centre)),
+        gaze_frames: all.frames,
+        gaze_error_px: (!gaze_px.is_empty()).then(|| mean(&gaze_px)),
+        gaze_error_percent: all.argmax_pct,
+        centre_gaze_error_percent: all.centre_pct,
+        gaze_by_phase: Vec::new(),
         fingertip_error_cm: mean(&tips),
         wrist_error_cm: mean(&wrists),
         wrist_rotation_error_deg: mean(&rotations),
+    };
+    gaze_by_phase.push(all);
+    Ok(OfflineMetrics {
+        gaze_by_phase,
+        ..metrics
     })
+}
+
+impl OfflineMetrics {
+    /// The gaze figures of `phase` ("all" for every frame).
+    pub fn phase(&self, phase: &str) -> Option<&PhaseGaze> {
+        self.gaze_by_phase.iter().find(|g| g.phase == phase)
+    }
 }

@@ -33,6 +33,9 @@ pub struct EvalOptions {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     pub cot: bool,
+    /// The closed loop acted on the oracle intention instead of a predicted one.
+    #[serde(default)]
+    pub oracle_intention: bool,
     pub offline: OfflineMetrics,
     pub closed_loop: Vec<SplitSummary>,
     /// Only when the model predicts intention.
@@ -62,6 +65,7 @@ pub fn load_for_eval(
     let shape = |c: &vlia_core::ExperimentConfig| {
         (
             c.model.preset,
+            c.model.size,
             c.model.horizon,
             c.model.intention_head,
             c.embodiments.clone(),
@@ -71,7 +75,7 @@ pub fn load_for_eval(
     if shape(&meta.config) != shape(&setup.config) {
         return Err(ExperimentError::file(
             path,
-            "the checkpoint was trained with another model preset, horizon, intention head, embodiment list or image size than this config has: evaluate with the config it was trained with",
+            "the checkpoint was trained with another model preset or size, horizon, intention head, embodiment list or image size than this config has: evaluate with the config it was trained with",
         ));
     }
     let loaded = checkpoint::load(path, setup.init_model(device)?)?;
@@ -117,8 +121,16 @@ pub fn evaluate(
     bar.finish_and_clear();
     let size =
         vlia_core::ImageSize::new(setup.config.world.image_size, setup.config.world.image_size)?;
-    let transfer = closed_loop::transfer(&results, size);
-    let (counterfactual, cases) = if options.cot && setup.builder.head.tokens_per_intention() > 0 {
+    // With an oracle intention the "predicted" gaze is the given one: nothing to score.
+    let predicts = options.cot
+        && setup.builder.head.tokens_per_intention() > 0
+        && !setup.config.eval.oracle_intention;
+    let transfer = if predicts {
+        closed_loop::transfer(&results, size)
+    } else {
+        None
+    };
+    let (counterfactual, cases) = if predicts {
         let (summary, cases) = counterfactual::run(setup, model, stats, device)?;
         (Some(summary), cases)
     } else {
@@ -134,6 +146,7 @@ pub fn evaluate(
     }
     Ok(EvalReport {
         cot: options.cot,
+        oracle_intention: setup.config.eval.oracle_intention,
         offline: offline_metrics,
         closed_loop: closed_loop::summarise(&results),
         intention_transfer: transfer,
@@ -160,9 +173,28 @@ impl EvalReport {
             o.wrist_error_cm,
             o.wrist_rotation_error_deg
         ));
+        s.push_str("Held-out gaze error per phase (labelled frames; % of the image diagonal):\n\n| phase | frames | model (argmax) | model (expected) | centre guess | nearest object to the hand |\n|---|---|---|---|---|---|\n");
+        let pct = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.1}%"));
+        for g in &o.gaze_by_phase {
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} |\n",
+                g.phase,
+                g.frames,
+                pct(g.argmax_pct),
+                pct(g.expected_pct),
+                pct(g.centre_pct),
+                pct(g.nearest_object_pct)
+            ));
+        }
+        s.push('\n');
         s.push_str(&format!(
-            "Closed loop (CoT {}):\n\n| split | success (95% interval) | mean steps |\n|---|---|---|\n",
-            if self.cot { "on" } else { "off" }
+            "Closed loop (CoT {}{}):\n\n| split | success (95% interval) | mean steps |\n|---|---|---|\n",
+            if self.cot { "on" } else { "off" },
+            if self.oracle_intention {
+                ", oracle intention"
+            } else {
+                ""
+            }
         ));
         for split in &self.closed_loop {
             s.push_str(&format!(
@@ -174,7 +206,7 @@ impl EvalReport {
         }
         if let Some(t) = &self.intention_transfer {
             s.push_str(&format!(
-                "\nIntention transfer ({} robot episodes, first observation): mean {:.1}%, median {:.1}% of the diagonal from the instructed object; {:.0}% within 10%.\n",
+                "\nIntention transfer ({} robot episodes, first observation: the arm at rest, as in the human intention frames): mean {:.1}%, median {:.1}% of the diagonal from the instructed object; {:.0}% within 10%.\n",
                 t.episodes,
                 t.mean_error_percent,
                 t.median_error_percent,

@@ -198,7 +198,8 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         let batch = data.batch(at.phase, train.batch_size, &mut rng)?;
         let inputs = setup.builder.inputs(&batch, &device)?;
         let targets = setup.builder.targets(&batch, &device)?;
-        let loss = model.loss(&inputs, &targets, &setup.settings, &mut rng);
+        let settings = setup.settings_for(at.phase);
+        let loss = model.loss(&inputs, &targets, &settings, &mut rng);
         let values = [
             loss.total.clone().into_scalar::<f32>(),
             loss.action.clone().into_scalar::<f32>(),

@@ -62,6 +62,7 @@ fn the_shipped_ablation_runs_in_miniature() {
             "ours (robot only)",
             "ours (robot + human finetune)",
             "ours (robot + human pretrain)",
+            "ours (oracle intention)",
             "pi0-like (no intention)",
             "ours (aligned layout)"
         ]
@@ -84,7 +85,8 @@ fn the_shipped_ablation_runs_in_miniature() {
             "{}",
             row.name
         );
-        let predicts_intention = row.config.model.cot;
+        // With the oracle intention the gaze is given, not predicted.
+        let predicts_intention = row.config.model.cot && !row.config.eval.oracle_intention;
         assert_eq!(
             row.report.intention_transfer.is_some(),
             predicts_intention,
@@ -117,6 +119,37 @@ fn the_shipped_ablation_runs_in_miniature() {
     assert_eq!((pretrainings, trainings.len()), (2, 8));
     let ours = &outcome.rows[0];
     assert_eq!(ours.checkpoint, outcome.rows[1].checkpoint);
+    let oracle = outcome
+        .rows
+        .iter()
+        .find(|r| r.name == "ours (oracle intention)")
+        .unwrap();
+    assert_eq!(
+        ours.checkpoint, oracle.checkpoint,
+        "the oracle row evaluates ours"
+    );
+    // The flat summary scripts read, and the learning gates of `ours`.
+    for v in results["variants"].as_array().unwrap() {
+        let summary = &v["summary"];
+        for key in [
+            "gaze_error_intention_pct",
+            "centre_guess_intention_pct",
+            "gaze_error_all_pct",
+            "counterfactual_following",
+            "counterfactual_chance",
+            "transfer_median_pct",
+            "success_id",
+            "success_ood_position",
+            "success_ood_object",
+            "success_ood_scene",
+        ] {
+            assert!(summary.get(key).is_some(), "{}: no {key}", v["name"]);
+        }
+        assert!(summary["success_id"].is_f64(), "{}", v["name"]);
+    }
+    let gates = results["gates"].as_array().unwrap();
+    assert_eq!(gates.len(), 5);
+    assert!(gates.iter().all(|g| g["passed"].is_boolean()));
 
     let table = std::fs::read_to_string(&outcome.results_md).unwrap();
     for name in names {

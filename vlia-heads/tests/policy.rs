@@ -161,6 +161,27 @@ fn the_policy_returns_a_gaze_point_and_native_actions() {
             .iter()
             .all(|a| a.len() == 14 && a.iter().all(|v| v.is_finite()))
     );
+    // A given intention (steering, or the oracle) becomes the CoT tokens: the reported
+    // gaze is its bin centre, whatever the model would have predicted.
+    let steered = Observation {
+        intention: Some(GazePoint::new(3.2, 28.9)),
+        ..observation.clone()
+    };
+    let given = policy.infer(&steered).unwrap().gaze.unwrap();
+    assert!(
+        given.distance(GazePoint::new(3.2, 28.9)) <= 1.0,
+        "{given:?}"
+    );
+    let outside = Observation {
+        intention: Some(GazePoint::new(40.0, 5.0)),
+        ..observation.clone()
+    };
+    let err = policy.infer(&outside).unwrap_err().to_string();
+    assert!(err.contains("not a pixel of the 32x32 image"), "{err}");
+    // Expected-value decoding still reports a point in the image.
+    policy.intention_decode = vlia_core::config::IntentionDecode::Expected;
+    let expected = policy.infer(&observation).unwrap().gaze.unwrap();
+    assert!(ImageSize::new(32, 32).unwrap().contains(expected));
     policy.cot = false;
     assert!(policy.infer(&observation).unwrap().gaze.is_none());
     let unknown = Observation {

@@ -154,6 +154,44 @@ mod tests {
     }
 
     #[test]
+    fn expected_decoding_is_the_mean_of_each_token_distribution() {
+        let size = ImageSize::new(64, 64).unwrap();
+        // Axis bins: x split evenly between bins 0 and 2 -> the centre of bin 1; y sure.
+        let axis = intention_head(&IntentionHeadConfig::AxisBins { bins: 32 });
+        let mut x = vec![0.0f32; 32];
+        x[0] = 0.5;
+        x[2] = 0.5;
+        let mut y = vec![0.0f32; 32];
+        y[10] = 1.0;
+        let p = axis.decode_expected(&[x, y.clone()], size).unwrap();
+        assert!(
+            (p.x - 3.0).abs() < 1e-5 && (p.y - 21.0).abs() < 1e-5,
+            "{p:?}"
+        );
+        // A sure distribution decodes like argmax.
+        let mut sure = vec![0.0f32; 32];
+        sure[7] = 1.0;
+        let p = axis.decode_expected(&[sure, y], size).unwrap();
+        assert_eq!(p, axis.decode(&[7, 10], size).unwrap());
+        // Grid bins: one token moves both coordinates.
+        let grid = intention_head(&IntentionHeadConfig::GridBins { bins: 4 });
+        let mut cells = vec![0.0f32; 16];
+        cells[0] = 0.5; // (0, 0)
+        cells[15] = 0.5; // (3, 3)
+        let p = grid.decode_expected(&[cells], size).unwrap();
+        assert!(
+            (p.x - 32.0).abs() < 1e-4 && (p.y - 32.0).abs() < 1e-4,
+            "{p:?}"
+        );
+        // Wrong shapes are errors, not panics.
+        assert!(axis.decode_expected(&[vec![1.0; 32]], size).is_err());
+        assert!(
+            axis.decode_expected(&[vec![1.0; 3], vec![1.0; 3]], size)
+                .is_err()
+        );
+    }
+
+    #[test]
     fn masked_samples_get_no_gradient() {
         let device = Device::flex().autodiff();
         let logits = Tensor::<3>::random(

@@ -2,7 +2,7 @@
 
 use crate::action_layout::UNIFIED_DIM;
 use crate::error::{CoreError, Result};
-use crate::gaze::ImageSize;
+use crate::gaze::{GazePoint, ImageSize};
 use crate::sample::Sample;
 
 /// `B` samples with equal image size and horizon, stacked row-major.
@@ -27,6 +27,10 @@ pub struct Batch {
     pub gaze: Vec<f32>,
     /// `[B]`, 1.0 where the gaze label is valid.
     pub gaze_mask: Vec<f32>,
+    /// `B` intentions to condition the expert on where no gaze label exists (the
+    /// simulator's oracle for robot frames); never a loss target. `collate` leaves them
+    /// `None`.
+    pub given_intention: Vec<Option<GazePoint>>,
 }
 
 impl Batch {
@@ -52,6 +56,7 @@ impl Batch {
             action_loss_mask: Vec::with_capacity(b * horizon * UNIFIED_DIM),
             gaze: Vec::with_capacity(b * 2),
             gaze_mask: Vec::with_capacity(b),
+            given_intention: vec![None; b],
         };
         for (i, s) in samples.iter().enumerate() {
             s.validate()

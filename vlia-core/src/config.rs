@@ -119,6 +119,11 @@ pub enum RobotIntention {
     Predicted,
     /// No intention tokens.
     None,
+    /// The simulator's true intention of each robot frame (the instructed object's
+    /// projection, the plate's once it is held) as the tokens the expert sees; the
+    /// intention loss still ignores robot samples, which have no gaze labels. Only
+    /// simulated data knows it.
+    Oracle,
 }
 
 /// `[model]`: architecture and losses.

@@ -113,7 +113,8 @@ pub fn vlia_settings(config: &ModelConfig) -> VliaSettings {
         lambda_action: config.lambda_action,
         lambda_intent: config.lambda_intent,
         intention_dropout: config.intention_dropout,
-        robot_intention_predicted: config.robot_intention == RobotIntention::Predicted,
+        // Robot samples without a given (oracle) intention fall back to the prediction.
+        robot_intention_predicted: config.robot_intention != RobotIntention::None,
         euler_steps: config.euler_steps,
     }
 }

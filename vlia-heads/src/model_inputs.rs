@@ -132,6 +132,14 @@ impl InputBuilder {
         let k = self.head.tokens_per_intention();
         let mut intention = Vec::with_capacity(b);
         let mut gaze_valid = Vec::with_capacity(b);
+        let given = batch
+            .given_intention
+            .iter()
+            .map(|g| match g {
+                Some(point) if k > 0 => self.head.encode(*point, batch.image_size).map(Some),
+                _ => Ok(None),
+            })
+            .collect::<vlia_core::Result<Vec<_>>>()?;
         for i in 0..b {
             let valid = batch.gaze_mask[i] > 0.5 && k > 0;
             let tokens = if valid {
@@ -150,6 +158,7 @@ impl InputBuilder {
             action_mask,
             intention,
             gaze_valid,
+            given,
         })
     }
 }

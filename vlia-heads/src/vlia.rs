@@ -110,6 +110,9 @@ pub struct VliaTargets {
     pub intention: Vec<Vec<u32>>,
     /// `B` flags: whether the gaze label is valid.
     pub gaze_valid: Vec<bool>,
+    /// `B` rows of K tokens the expert is conditioned on where there is no gaze label
+    /// (an oracle for robot frames), or `None`; never a loss target.
+    pub given: Vec<Option<Vec<u32>>>,
 }
 
 /// The losses of a batch.
@@ -352,12 +355,10 @@ impl Vlia {
         let (logits, _, cache) = self.intention(cache, &valid, |step, logits| {
             let predicted: Vec<u32> = argmax_rows(logits);
             (0..b)
-                .map(|i| {
-                    if targets.gaze_valid[i] {
-                        targets.intention[i][step]
-                    } else {
-                        predicted[i]
-                    }
+                .map(|i| match &targets.given[i] {
+                    _ if targets.gaze_valid[i] => targets.intention[i][step],
+                    Some(given) => given[step],
+                    None => predicted[i],
                 })
                 .collect()
         });
@@ -386,7 +387,9 @@ impl Vlia {
         // Which samples' experts see the intention tokens.
         let use_intention: Vec<bool> = (0..b)
             .map(|i| {
-                let allowed = targets.gaze_valid[i] || settings.robot_intention_predicted;
+                let allowed = targets.gaze_valid[i]
+                    || targets.given[i].is_some()
+                    || settings.robot_intention_predicted;
                 let dropped = settings.intention_dropout > 0.0
                     && rng.random_bool(settings.intention_dropout.min(1.0));
                 allowed && !dropped

@@ -70,6 +70,7 @@ fn batch(device: &Device, seed: u64) -> (VliaInputs, VliaTargets) {
         action_mask,
         intention: vec![vec![3, 9], vec![0, 0], vec![15, 1]],
         gaze_valid: vec![true, false, true],
+        given: vec![None; 3],
     };
     (
         VliaInputs {

@@ -6,7 +6,9 @@
 use vlia_core::camera::PinholeIntrinsics;
 use vlia_core::config::WorldConfig;
 use vlia_core::normalization::{DatasetStats, EmbodimentStats, NormStatsBuilder};
-use vlia_core::{CoreError, Embodiment, ImageSize, Result, Sample, UNIFIED_DIM, UnifiedVector};
+use vlia_core::{
+    CoreError, Embodiment, GazePoint, ImageSize, Result, Sample, UNIFIED_DIM, UnifiedVector,
+};
 use vlia_embodiments::aloha::Aloha;
 
 use crate::eval::ClosedLoopConfig;
@@ -156,6 +158,26 @@ impl GazeWorld {
                 demo.sample(t, horizon, robot, &mut self.renderer, &self.aloha)
             }
         }
+    }
+
+    /// The oracle intention of robot demo `index` at frame `t`: where the head camera
+    /// sees the instructed object, or the plate once the object has left its spot (it is
+    /// held or placed), as a person's eyes would look.
+    pub fn robot_oracle(&self, index: usize, t: usize) -> Option<GazePoint> {
+        let demo = self.robot.get(index)?;
+        let frame = &demo.frames[t.min(demo.frames.len().saturating_sub(1))];
+        let target = demo.scene.target;
+        let moved =
+            (frame.object_positions[target] - demo.scene.objects[target].position).norm() > 1e-3;
+        let point = if moved {
+            demo.scene.plate
+        } else {
+            frame.object_positions[target]
+        };
+        let camera_from_world = self.aloha.rig().world_from_camera.inverse();
+        self.renderer
+            .intrinsics()
+            .project(&(camera_from_world * point))
     }
 
     /// Every `stride`-th sample of a source, in order.

@@ -6,10 +6,11 @@ use std::sync::Arc;
 
 use rand::{Rng, RngExt};
 use vlia_core::augment::{AugmentConfig, Augmentation};
+use vlia_core::config::RobotIntention;
 use vlia_core::delta_actions::to_delta;
 use vlia_core::mixture::MixtureSampler;
 use vlia_core::normalization::{DatasetStats, NormMode};
-use vlia_core::{ActionMask, Batch, Embodiment, Sample};
+use vlia_core::{ActionMask, Batch, Embodiment, GazeLabel, Sample};
 use vlia_sim::world::{GazeWorld, Source};
 
 use crate::error::{ExperimentError, Result};
@@ -40,6 +41,8 @@ pub struct TrainingData {
     on_task: Vec<(usize, usize)>,
     robot_frames: Vec<(usize, usize)>,
     posttrain_mixture: Option<MixtureSampler>,
+    /// Condition robot samples on the simulator's oracle intention.
+    oracle_for_robot: bool,
 }
 
 impl TrainingData {
@@ -80,12 +83,14 @@ impl TrainingData {
             on_task,
             robot_frames,
             posttrain_mixture,
+            oracle_for_robot: config.model.robot_intention == RobotIntention::Oracle,
         })
     }
 
     /// One batch of `phase`, every draw from `rng`.
     pub fn batch<R: Rng>(&mut self, phase: Phase, size: usize, rng: &mut R) -> Result<Batch> {
         let mut samples = Vec::with_capacity(size);
+        let mut given = Vec::with_capacity(size);
         for _ in 0..size {
             let (source, (index, t)) = match phase {
                 Phase::Pretrain => {
@@ -112,12 +117,25 @@ impl TrainingData {
             let mut sample =
                 self.world
                     .sample(source, index, t, self.horizon, self.robot.as_ref())?;
+            // Robot frames have no gaze label, so a given (oracle) intention takes the
+            // label's slot through the augmentation's geometry and is moved out after.
+            let hint = (source == Source::Robot && self.oracle_for_robot)
+                .then(|| self.world.robot_oracle(index, t))
+                .flatten();
+            if let Some(point) = hint {
+                sample.gaze = GazeLabel::valid(point);
+            }
             if let Some(config) = &self.augment {
                 let augmentation = Augmentation::sample(config, sample.image.size(), rng);
                 let (image, gaze) = augmentation.apply(&sample.image, sample.gaze);
                 sample.image = image;
                 sample.gaze = gaze;
             }
+            let hint = hint.and_then(|_| sample.gaze.valid.then_some(sample.gaze.point));
+            if source == Source::Robot {
+                sample.gaze = GazeLabel::MISSING;
+            }
+            given.push(hint);
             if let Some(mask) = self.delta_masks.get(&sample.embodiment) {
                 to_delta(&mut sample, mask);
             }
@@ -125,7 +143,9 @@ impl TrainingData {
                 .normalize_sample(self.normalization, &mut sample)?;
             samples.push(sample);
         }
-        Ok(Batch::collate(&samples)?)
+        let mut batch = Batch::collate(&samples)?;
+        batch.given_intention = given;
+        Ok(batch)
     }
 }
 

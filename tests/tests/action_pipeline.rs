@@ -5,10 +5,10 @@
 
 use burn::prelude::Device;
 use experiments::evaluation::closed_loop::policy;
-use experiments::run_setup::{ProgressOutput, RunSetup};
+mod common;
+
+use experiments::run_setup::RunSetup;
 use experiments::training::batches::prepared;
-use vlia_core::config::ExperimentConfig;
-use vlia_core::config_load::parse_config;
 use vlia_core::{
     GazeLabel, HandMask, Observation, Policy, PolicyError, PolicyOutput, UnifiedVector,
 };
@@ -87,11 +87,8 @@ human_wild_clips = 0
 robot_demos = 10
 "#
     );
-    let registry = vlia_embodiments::builtin_registry();
-    let config: ExperimentConfig = parse_config(&text, "pipeline", &registry).unwrap();
-    let setup = RunSetup::new(&config, &registry).unwrap();
-    let mut world = setup.generate_world(&ProgressOutput::Hidden).unwrap();
-    let stats = setup.norm_stats(&mut world).unwrap();
+    let (setup, _world, stats) = common::gazeworld_run(&text);
+    let config = setup.config.clone();
     let device = Device::default();
     let model = setup.init_model(&device).unwrap();
     let closed_loop = GazeWorld::closed_loop(&config.world);

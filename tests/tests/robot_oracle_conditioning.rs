@@ -1,13 +1,12 @@
 //! `model.robot_intention = "oracle"`: robot training samples carry GazeWorld's true
 //! intention as the expert's conditioning, never as a gaze label (robot data has none).
 
-use experiments::run_setup::{ProgressOutput, RunSetup};
+mod common;
+
 use experiments::training::Phase;
 use experiments::training::batches::TrainingData;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
-use vlia_core::config::ExperimentConfig;
-use vlia_core::config_load::parse_config;
 use vlia_embodiments::aloha::Aloha;
 use vlia_sim::eval::oracle_intention;
 use vlia_sim::sim::{RobotSim, SimConfig};
@@ -44,11 +43,7 @@ human_wild_clips = 0
 robot_demos = 3
 "#
     );
-    let registry = vlia_embodiments::builtin_registry();
-    let config: ExperimentConfig = parse_config(&text, "oracle", &registry).unwrap();
-    let setup = RunSetup::new(&config, &registry).unwrap();
-    let mut world = setup.generate_world(&ProgressOutput::Hidden).unwrap();
-    let stats = setup.norm_stats(&mut world).unwrap();
+    let (setup, world, stats) = common::gazeworld_run(&text);
     TrainingData::new(&setup, world, stats).unwrap()
 }
 

@@ -40,8 +40,13 @@ pub struct GemmaConfig {
 pub fn embedding_initializer(width: usize) -> burn::nn::Initializer {
     burn::nn::Initializer::Normal {
         mean: 0.0,
-        std: 1.0 / (width.max(1) as f64).sqrt(),
+        std: embedding_std(width),
     }
+}
+
+/// The std of [`embedding_initializer`].
+pub fn embedding_std(width: usize) -> f64 {
+    1.0 / (width.max(1) as f64).sqrt()
 }
 
 impl GemmaConfig {

@@ -115,14 +115,14 @@ impl VliaPolicy {
             &choice,
             &mut self.rng,
         );
+        // A given intention is reported as given; a predicted one as `intention_decode` says.
         let gaze = match (out.intention.first(), out.intention_probs.first()) {
-            (Some(tokens), _) if !tokens.is_empty() && observation.intention.is_some() => {
-                Some(self.builder.head.decode(tokens, size)?)
-            }
             (Some(tokens), Some(probs)) if !tokens.is_empty() => {
-                Some(match self.intention_decode {
-                    IntentionDecode::Argmax => self.builder.head.decode(tokens, size)?,
-                    IntentionDecode::Expected => self.builder.head.decode_expected(probs, size)?,
+                Some(match (observation.intention, self.intention_decode) {
+                    (None, IntentionDecode::Expected) => {
+                        self.builder.head.decode_expected(probs, size)?
+                    }
+                    _ => self.builder.head.decode(tokens, size)?,
                 })
             }
             _ => None,

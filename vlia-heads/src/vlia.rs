@@ -22,7 +22,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-use vlia_backbones::gemma::embedding_initializer;
+use vlia_backbones::gemma::{embedding_initializer, embedding_std};
 use vlia_backbones::mask::positions;
 use vlia_backbones::{KvCache, PaliGemma, PaliGemmaConfig};
 
@@ -49,12 +49,11 @@ impl VliaConfig {
         let width = self.vlm.decoder.width;
         // Intention tokens enter the decoder at the scale of text tokens (see
         // `embedding_initializer`).
-        let std = 1.0 / (width.max(1) as f64).sqrt();
         Ok(Vlia {
             vlm: self.vlm.init(device),
             intention_start: Param::from_tensor(Tensor::random(
                 [width],
-                burn::tensor::Distribution::Normal(0.0, std),
+                burn::tensor::Distribution::Normal(0.0, embedding_std(width)),
                 device,
             )),
             intention_embed: EmbeddingConfig::new(self.intention_classes.max(1), width)

@@ -76,14 +76,41 @@ impl SplitResult {
     }
 }
 
-/// Projects the target object and the plate into the robot's head camera.
-pub fn oracle_intention(sim: &RobotSim, renderer: &Renderer) -> OracleIntention {
-    let camera_from_world = sim.aloha().rig().world_from_camera.inverse();
+impl OracleIntention {
+    /// Where a person's eyes would be: on the instructed object until it is taken, then
+    /// on the plate.
+    pub fn looked_at(&self, object_taken: bool) -> Option<GazePoint> {
+        if object_taken {
+            self.plate
+        } else {
+            self.target
+        }
+    }
+}
+
+/// Projects the instructed object at `target` and the `plate` into `aloha`'s head camera.
+pub fn project_oracle(
+    aloha: &Aloha,
+    renderer: &Renderer,
+    target: Point3<f64>,
+    plate: Point3<f64>,
+) -> OracleIntention {
+    let camera_from_world = aloha.rig().world_from_camera.inverse();
     let project = |p: Point3<f64>| renderer.intrinsics().project(&(camera_from_world * p));
     OracleIntention {
-        target: project(sim.object_positions()[sim.scene().target]),
-        plate: project(sim.scene().plate),
+        target: project(target),
+        plate: project(plate),
     }
+}
+
+/// Projects the target object and the plate into the robot's head camera.
+pub fn oracle_intention(sim: &RobotSim, renderer: &Renderer) -> OracleIntention {
+    project_oracle(
+        sim.aloha(),
+        renderer,
+        sim.object_positions()[sim.scene().target],
+        sim.scene().plate,
+    )
 }
 
 /// Renders the robot's current observation.
@@ -127,12 +154,7 @@ pub fn run_episode(
         }
         let mut observation = observe(&sim, renderer);
         if config.oracle_intention {
-            let oracle = oracle_intention(&sim, renderer);
-            observation.intention = if sim.holds_target() {
-                oracle.plate
-            } else {
-                oracle.target
-            };
+            observation.intention = oracle_intention(&sim, renderer).looked_at(sim.holds_target());
         }
         let output = policy
             .infer(&observation)

@@ -11,7 +11,7 @@ use vlia_core::{
 };
 use vlia_embodiments::aloha::Aloha;
 
-use crate::eval::ClosedLoopConfig;
+use crate::eval::{ClosedLoopConfig, project_oracle};
 use crate::human_demo::{HumanClip, HumanDemoConfig, generate_clip};
 use crate::render::Renderer;
 use crate::robot_demo::{RobotDemo, record_robot_demo};
@@ -169,15 +169,13 @@ impl GazeWorld {
         let target = demo.scene.target;
         let moved =
             (frame.object_positions[target] - demo.scene.objects[target].position).norm() > 1e-3;
-        let point = if moved {
-            demo.scene.plate
-        } else {
-            frame.object_positions[target]
-        };
-        let camera_from_world = self.aloha.rig().world_from_camera.inverse();
-        self.renderer
-            .intrinsics()
-            .project(&(camera_from_world * point))
+        project_oracle(
+            &self.aloha,
+            &self.renderer,
+            frame.object_positions[target],
+            demo.scene.plate,
+        )
+        .looked_at(moved)
     }
 
     /// Every `stride`-th sample of a source, in order.

@@ -265,21 +265,19 @@ pub fn metrics(predictions: &[FramePrediction]) -> Result<OfflineMetrics> {
         .filter_map(|p| p.gaze.map(|g| f64::from(g.distance(p.sample.gaze.point))))
         .collect();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let metrics = OfflineMetrics {
+    let (gaze_frames, gaze_error_percent, centre_gaze_error_percent) =
+        (all.frames, all.argmax_pct, all.centre_pct);
+    gaze_by_phase.push(all);
+    Ok(OfflineMetrics {
         frames: predictions.len(),
-        gaze_frames: all.frames,
+        gaze_frames,
         gaze_error_px: (!gaze_px.is_empty()).then(|| mean(&gaze_px)),
-        gaze_error_percent: all.argmax_pct,
-        centre_gaze_error_percent: all.centre_pct,
-        gaze_by_phase: Vec::new(),
+        gaze_error_percent,
+        centre_gaze_error_percent,
+        gaze_by_phase,
         fingertip_error_cm: mean(&tips),
         wrist_error_cm: mean(&wrists),
         wrist_rotation_error_deg: mean(&rotations),
-    };
-    gaze_by_phase.push(all);
-    Ok(OfflineMetrics {
-        gaze_by_phase,
-        ..metrics
     })
 }
 

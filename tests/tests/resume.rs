@@ -151,4 +151,8 @@ fn resuming_with_another_config_is_refused() {
         .unwrap_err()
         .to_string();
     assert!(error.contains("different config"), "{error}");
+    assert!(
+        error.contains("train.learning_rate: 0.001 vs 0.0005"),
+        "the key and both values are named: {error}"
+    );
 }

@@ -294,6 +294,10 @@ pub struct TrainConfig {
     /// Write a checkpoint every this many steps (and always at the end of a phase).
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: usize,
+    /// Keep the checkpoints of steps that are multiples of this (for learning curves of
+    /// held-out metrics); others are removed once a newer one is written.
+    #[serde(default)]
+    pub keep_every: Option<usize>,
     /// Start from the model weights of this checkpoint (e.g. a shared pre-training);
     /// optimiser and step start fresh.
     #[serde(default)]
@@ -319,6 +323,7 @@ impl Default for TrainConfig {
             ema_decay: None,
             frozen_backbone_steps: 0,
             checkpoint_every: default_checkpoint_every(),
+            keep_every: None,
             init_from: None,
         }
     }
@@ -781,6 +786,18 @@ impl TrainConfig {
             );
         }
         c.at_least("checkpoint_every", self.checkpoint_every, 1);
+        if let Some(keep) = self.keep_every {
+            c.check(
+                keep > 0 && keep % self.checkpoint_every == 0,
+                "keep_every",
+                || {
+                    format!(
+                        "must be a positive multiple of train.checkpoint_every ({}), got {keep}",
+                        self.checkpoint_every
+                    )
+                },
+            );
+        }
         c.in_range("weight_decay", self.weight_decay, 0.0, 1.0);
         c.positive("grad_clip_norm", self.grad_clip_norm);
         if let Some(decay) = self.ema_decay {

@@ -7,6 +7,37 @@ use std::path::Path;
 
 use crate::error::{CoreError, Result};
 
+/// What marks the temporary files of [`atomic_write`] (`.<name>.tmp-<pid>`).
+const TEMPORARY_MARK: &str = ".tmp-";
+
+/// Removes the temporaries that writers killed mid-write left in `dir` (not recursive);
+/// returns how many. Only for a directory whose writers are known to be gone (e.g. a run
+/// folder whose lock is held).
+pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
+    let entries = match fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(source) => {
+            return Err(CoreError::Io {
+                path: dir.to_path_buf(),
+                source,
+            });
+        }
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') && name.contains(TEMPORARY_MARK) && entry.path().is_file() {
+            fs::remove_file(entry.path()).map_err(|source| CoreError::Io {
+                path: entry.path(),
+                source,
+            })?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
 /// Writes `bytes` to `path` atomically: into a temporary file in the same directory,
 /// flushed to disk, then renamed over `path`. Parent directories are created.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -23,7 +54,7 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
         .file_name()
         .ok_or_else(|| CoreError::invalid(format!("{} is not a file path", path.display())))?;
     let tmp = dir.join(format!(
-        ".{}.tmp-{}",
+        ".{}{TEMPORARY_MARK}{}",
         file_name.to_string_lossy(),
         std::process::id()
     ));
@@ -61,6 +92,25 @@ mod tests {
         // Writing over a directory fails with the path in the message.
         let err = atomic_write(&dir, b"x").unwrap_err().to_string();
         assert!(err.contains("vlia-io-test"), "{err}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn stale_temporaries_are_removed_and_nothing_else() {
+        let dir = std::env::temp_dir().join(format!("vlia-io-stale-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        fs::create_dir_all(&dir).unwrap();
+        fs::write(dir.join(".step_0000020.safetensors.tmp-4242"), b"half").unwrap();
+        fs::write(dir.join("step_0000010.safetensors"), b"whole").unwrap();
+        fs::write(dir.join("notes.tmp-1"), b"not ours").unwrap();
+        assert_eq!(remove_stale_temporaries(&dir).unwrap(), 1);
+        let mut left: Vec<_> = fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, ["notes.tmp-1", "step_0000010.safetensors"]);
+        assert_eq!(remove_stale_temporaries(&dir.join("missing")).unwrap(), 0);
         fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -14,7 +14,8 @@
 //! - samples on disk ([`sample_store`]);
 //! - the plug-in traits: [`Embodiment`] with its [`Registry`], and the model-side
 //!   [`IntentionHead`], [`Backbone`], [`ActionExpert`], [`Policy`] ([`model_traits`]);
-//! - experiment configs with located, actionable errors ([`config`], [`config_load`]);
+//! - experiment configs with located, actionable errors ([`config`], [`config_load`]),
+//!   and the keys two configs differ on ([`config_diff`]);
 //! - the compute device, chosen at run time ([`device`]).
 
 pub mod action_layout;
@@ -22,6 +23,7 @@ pub mod augment;
 pub mod batch;
 pub mod camera;
 pub mod config;
+pub mod config_diff;
 pub mod config_load;
 pub mod delta_actions;
 pub mod device;

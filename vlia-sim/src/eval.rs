@@ -58,6 +58,11 @@ pub struct EpisodeResult {
     pub success: bool,
     pub steps: usize,
     pub failure: Option<String>,
+    /// Whether a gripper held the instructed object at some step.
+    pub grasped_target: bool,
+    /// The closest the nearer pinch point came to the instructed object's centre before
+    /// it was held, metres (dense progress where successes are rare).
+    pub closest_approach_m: f64,
     /// Every gaze the policy predicted, with the oracle of that frame.
     pub intention: Vec<IntentionRecord>,
 }
@@ -147,6 +152,8 @@ pub fn run_episode(
     );
     policy.reset();
     let mut intention = Vec::new();
+    let mut grasped_target = false;
+    let mut closest_approach_m = sim.pinch_to_target()?;
     while *sim.outcome() == Outcome::Running {
         if sim.steps() >= config.max_steps {
             sim.fail("ran out of steps");
@@ -168,6 +175,10 @@ pub fn run_episode(
         }
         for action in output.actions.iter().take(config.execute_steps) {
             sim.step(action)?;
+            if !grasped_target {
+                closest_approach_m = closest_approach_m.min(sim.pinch_to_target()?);
+            }
+            grasped_target |= sim.holds_target();
             if *sim.outcome() != Outcome::Running || sim.steps() >= config.max_steps {
                 break;
             }
@@ -182,6 +193,8 @@ pub fn run_episode(
         success,
         steps: sim.steps(),
         failure,
+        grasped_target,
+        closest_approach_m,
         intention,
     })
 }

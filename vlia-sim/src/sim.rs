@@ -108,6 +108,19 @@ impl RobotSim {
         &self.scene
     }
 
+    /// Distance from the nearer pinch point to the instructed object's centre, metres: the
+    /// dense measure of how close a policy came to grasping (grasps need less than
+    /// `grasp_radius`).
+    pub fn pinch_to_target(&self) -> Result<f64> {
+        let target = self.positions[self.scene.target];
+        let mut nearest = f64::INFINITY;
+        for hand in Hand::BOTH {
+            let (pinch, _) = self.aloha.gripper_in_world(&self.state, hand)?;
+            nearest = nearest.min((Point3::from(pinch.translation.vector) - target).norm());
+        }
+        Ok(nearest)
+    }
+
     pub fn aloha(&self) -> &Aloha {
         &self.aloha
     }

@@ -1,13 +1,14 @@
 //! The closed-loop evaluator with the scripted expert (must succeed) and a random policy
 //! (must not), on seeded scenes of every split.
 
-use vlia_core::{ImageSize, LayoutKind, Policy};
+use vlia_core::{ImageSize, LayoutKind, Policy, PolicyError, PolicyOutput};
 use vlia_embodiments::aloha::Aloha;
 use vlia_sim::eval::{ClosedLoopConfig, evaluate_split};
 use vlia_sim::expert::ScriptedExpert;
 use vlia_sim::random_policy::RandomPolicy;
 use vlia_sim::render::Renderer;
 use vlia_sim::scene::Split;
+use vlia_sim::sim::RobotSim;
 
 const TRIALS: usize = 20;
 
@@ -43,6 +44,16 @@ fn scripted_expert_succeeds_in_every_split() {
             "{}",
             report.join("\n")
         );
+        // A success passes through a grasp, which needs the pinch within the grasp radius.
+        for e in result.episodes.iter().filter(|e| e.success) {
+            assert!(e.grasped_target, "{}", split.name());
+            assert!(
+                e.closest_approach_m < config.sim.grasp_radius,
+                "{}: closest approach {} m",
+                split.name(),
+                e.closest_approach_m
+            );
+        }
     }
     println!("{}", report.join("\n"));
 }
@@ -63,5 +74,34 @@ fn random_policy_fails() {
         .unwrap();
         assert_eq!(result.successes, 0, "{}", split.name());
         assert!(result.episodes.iter().all(|e| e.failure.is_some()));
+    }
+}
+
+#[test]
+fn a_policy_that_holds_still_keeps_its_start_distance() {
+    // The arm stays at its start pose: the closest approach is the start distance, and
+    // nothing is grasped.
+    struct Still;
+    impl Policy for Still {
+        fn infer(&mut self, o: &vlia_core::Observation) -> Result<PolicyOutput, PolicyError> {
+            Ok(PolicyOutput {
+                actions: vec![o.state.clone(); 16],
+                gaze: None,
+            })
+        }
+    }
+    let config = ClosedLoopConfig::default();
+    let mut renderer = renderer();
+    let result = evaluate_split(Split::Id, 3, 40, &config, &mut renderer, &mut |_| {
+        Ok(Box::new(Still) as Box<dyn Policy>)
+    })
+    .unwrap();
+    for (i, e) in result.episodes.iter().enumerate() {
+        let scene = vlia_sim::scene::Scene::robot(40 + i as u64, Split::Id);
+        let sim = RobotSim::new(scene, Aloha::new(LayoutKind::ZeroPad), config.sim);
+        let start = sim.pinch_to_target().unwrap();
+        assert!(!e.grasped_target);
+        assert!(start > 0.1, "start distance {start} m");
+        assert!((e.closest_approach_m - start).abs() < 1e-9);
     }
 }

@@ -12,6 +12,7 @@ use vlia_sim::human_demo::ClipPhase;
 use crate::ablation::config::AblationConfig;
 use crate::error::{ExperimentError, Result};
 use crate::evaluation::EvalReport;
+use crate::evaluation::closed_loop::SplitSummary;
 use crate::figures::{RateBar, grouped_rates};
 
 /// One evaluated variant.
@@ -48,6 +49,12 @@ pub struct VariantSummary {
     /// `success_id`, `success_ood_position`, ...: one per evaluated split.
     #[serde(flatten)]
     pub success: std::collections::BTreeMap<String, Option<f64>>,
+    /// `grasp_id`, ...: the share of episodes that held the instructed object.
+    #[serde(flatten)]
+    pub grasp: std::collections::BTreeMap<String, Option<f64>>,
+    /// `closest_approach_cm_id`, ...: the median closest approach to the instructed object.
+    #[serde(flatten)]
+    pub closest_approach_cm: std::collections::BTreeMap<String, Option<f64>>,
 }
 
 impl VariantSummary {
@@ -60,6 +67,16 @@ impl VariantSummary {
                 IntentionDecode::Argmax => g.argmax_pct,
                 IntentionDecode::Expected => g.expected_pct,
             })
+        };
+        let per_split = |prefix: &str, value: fn(&SplitSummary) -> f64| {
+            report
+                .closed_loop
+                .iter()
+                .map(|s| {
+                    let key = format!("{prefix}_{}", s.split.to_lowercase().replace('-', "_"));
+                    (key, Some(value(s)).filter(|v| v.is_finite()))
+                })
+                .collect()
         };
         VariantSummary {
             gaze_error_intention_pct: decoded(intention),
@@ -75,16 +92,9 @@ impl VariantSummary {
                 .intention_transfer
                 .as_ref()
                 .map(|t| t.median_error_percent),
-            success: report
-                .closed_loop
-                .iter()
-                .map(|s| {
-                    (
-                        format!("success_{}", s.split.to_lowercase().replace('-', "_")),
-                        Some(s.success.rate),
-                    )
-                })
-                .collect(),
+            success: per_split("success", |s| s.success.rate),
+            grasp: per_split("grasp", |s| s.grasp.rate),
+            closest_approach_cm: per_split("closest_approach_cm", |s| s.median_closest_approach_cm),
         }
     }
 }
@@ -231,7 +241,7 @@ fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
         results.jobs
     );
     s.push_str("Closed-loop successes / trials (success rate, 95% Wilson interval). Every variant faces the same seeded scenes.\n\n");
-    s.push_str("| variant | ID | OOD-Position | OOD-Object | OOD-Scene | intention transfer (median % of diagonal) | counterfactual following |\n|---|---|---|---|---|---|---|\n");
+    s.push_str("| variant | ID | OOD-Position | OOD-Object | OOD-Scene | ID: grasped the object / median closest approach (cm, grasp < 3) | intention transfer (median % of diagonal) | counterfactual following |\n|---|---|---|---|---|---|---|---|\n");
     for v in &results.variants {
         let cells: Vec<String> = v
             .report
@@ -253,8 +263,16 @@ fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
             .map_or("n/a".to_string(), |c| {
                 format!("{} (chance {:.0}%)", c.followed.cell(), 100.0 * c.chance)
             });
+        let reach = v
+            .report
+            .closed_loop
+            .iter()
+            .find(|s| s.split == vlia_sim::scene::Split::Id.name())
+            .map_or("n/a".to_string(), |s| {
+                format!("{} / {:.1}", s.grasp.cell(), s.median_closest_approach_cm)
+            });
         s.push_str(&format!(
-            "| {} | {} | {transfer} | {counterfactual} |\n",
+            "| {} | {} | {reach} | {transfer} | {counterfactual} |\n",
             v.name,
             cells.join(" | ")
         ));

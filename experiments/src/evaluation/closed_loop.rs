@@ -30,6 +30,11 @@ pub const TABLE_SPLITS: [Split; 4] = [
 pub struct SplitSummary {
     pub split: String,
     pub success: Rate,
+    /// Episodes in which a gripper held the instructed object (a step before success).
+    pub grasp: Rate,
+    /// Median over episodes of the closest approach of a pinch point to the instructed
+    /// object before it was held, cm (grasps need < 3 cm): progress where successes are rare.
+    pub median_closest_approach_cm: f64,
     /// Mean episode length in steps (30 per second).
     pub mean_steps: f64,
     /// How failed episodes ended, with counts.
@@ -136,9 +141,17 @@ pub fn summarise(results: &[SplitResult]) -> Vec<SplitSummary> {
                     None => failures.push((reason.clone(), 1)),
                 }
             }
+            let grasps = r.episodes.iter().filter(|e| e.grasped_target).count();
+            let approaches: Vec<f64> = r
+                .episodes
+                .iter()
+                .map(|e| 100.0 * e.closest_approach_m)
+                .collect();
             SplitSummary {
                 split: r.split.name().to_string(),
                 success: Rate::wilson(r.successes, r.trials()),
+                grasp: Rate::wilson(grasps, r.trials()),
+                median_closest_approach_cm: median(approaches).unwrap_or(f64::NAN),
                 mean_steps: r.episodes.iter().map(|e| e.steps as f64).sum::<f64>()
                     / r.trials().max(1) as f64,
                 failures,
@@ -150,7 +163,7 @@ pub fn summarise(results: &[SplitResult]) -> Vec<SplitSummary> {
 /// Intention transfer over the first query of every episode (`None` when the policy
 /// predicted no gaze, e.g. with CoT off).
 pub fn transfer(results: &[SplitResult], size: ImageSize) -> Option<TransferSummary> {
-    let mut errors: Vec<f64> = results
+    let errors: Vec<f64> = results
         .iter()
         .flat_map(|r| r.episodes.iter())
         .filter_map(|e| e.intention.first())
@@ -164,16 +177,25 @@ pub fn transfer(results: &[SplitResult], size: ImageSize) -> Option<TransferSumm
     if errors.is_empty() {
         return None;
     }
-    errors.sort_by(f64::total_cmp);
     let n = errors.len();
     Some(TransferSummary {
         episodes: n,
         mean_error_percent: errors.iter().sum::<f64>() / n as f64,
-        median_error_percent: if n % 2 == 1 {
-            errors[n / 2]
-        } else {
-            0.5 * (errors[n / 2 - 1] + errors[n / 2])
-        },
         within_10_percent: errors.iter().filter(|&&e| e <= 10.0).count() as f64 / n as f64,
+        median_error_percent: median(errors)?,
+    })
+}
+
+/// The median of `values` (`None` when empty).
+pub fn median(mut values: Vec<f64>) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    Some(if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
     })
 }

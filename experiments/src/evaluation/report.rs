@@ -52,6 +52,37 @@ pub fn eval_weights(use_ema: bool, model: Vlia, ema: Option<Vlia>) -> Vlia {
     }
 }
 
+/// Keys that fix the meaning of a model's inputs and outputs: its shapes, tokens,
+/// normalisation, action representation and camera. Everything else (training, [eval],
+/// the closed loop's pacing, `model.cot`, `model.euler_steps`, the loss weights) may
+/// differ between training and evaluation.
+const MEANING_KEYS: [&str; 11] = [
+    "model.preset",
+    "model.size",
+    "model.horizon",
+    "model.intention_head",
+    "model.intention_decode",
+    "embodiments",
+    "data.normalization",
+    "data.delta_actions",
+    "data.fps",
+    "world.image_size",
+    "world.fov_deg",
+];
+
+/// The meaning keys on which `trained` and `evaluating` differ, as `key: a vs b`.
+pub fn meaning_mismatches(
+    trained: &vlia_core::ExperimentConfig,
+    evaluating: &vlia_core::ExperimentConfig,
+) -> Vec<String> {
+    let found = vlia_core::config_diff::differences(trained, evaluating);
+    MEANING_KEYS
+        .iter()
+        .flat_map(|key| vlia_core::config_diff::under(&found, key))
+        .map(ToString::to_string)
+        .collect()
+}
+
 /// The weights a checkpoint evaluates with (EMA when kept and `eval.use_ema`) and its
 /// normalisation statistics.
 pub fn load_for_eval(
@@ -60,22 +91,14 @@ pub fn load_for_eval(
     device: &Device,
 ) -> Result<(Vlia, DatasetStats)> {
     let meta = checkpoint::read_meta(path)?;
-    // Settings that change the weights' shapes or meaning must match; inference settings
-    // (cot, euler_steps) and [eval] may differ.
-    let shape = |c: &vlia_core::ExperimentConfig| {
-        (
-            c.model.preset,
-            c.model.size,
-            c.model.horizon,
-            c.model.intention_head,
-            c.embodiments.clone(),
-            c.world.image_size,
-        )
-    };
-    if shape(&meta.config) != shape(&setup.config) {
+    let mismatches = meaning_mismatches(&meta.config, &setup.config);
+    if !mismatches.is_empty() {
         return Err(ExperimentError::file(
             path,
-            "the checkpoint was trained with another model preset or size, horizon, intention head, embodiment list or image size than this config has: evaluate with the config it was trained with",
+            format!(
+                "this config changes what the checkpoint's inputs or outputs mean ({}; checkpoint vs config): evaluate with the config it was trained with",
+                mismatches.join(", ")
+            ),
         ));
     }
     let loaded = checkpoint::load(path, setup.init_model(device)?)?;
@@ -188,7 +211,7 @@ impl EvalReport {
         }
         s.push('\n');
         s.push_str(&format!(
-            "Closed loop (CoT {}{}):\n\n| split | success (95% interval) | mean steps |\n|---|---|---|\n",
+            "Closed loop (CoT {}{}):\n\n| split | success (95% interval) | grasped the instructed object | median closest approach, cm (grasp < 3) | mean steps |\n|---|---|---|---|---|\n",
             if self.cot { "on" } else { "off" },
             if self.oracle_intention {
                 ", oracle intention"
@@ -198,9 +221,11 @@ impl EvalReport {
         ));
         for split in &self.closed_loop {
             s.push_str(&format!(
-                "| {} | {} | {:.0} |\n",
+                "| {} | {} | {} | {:.1} | {:.0} |\n",
                 split.split,
                 split.success.cell(),
+                split.grasp.cell(),
+                split.median_closest_approach_cm,
                 split.mean_steps
             ));
         }

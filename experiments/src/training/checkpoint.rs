@@ -196,11 +196,82 @@ fn parse<T: serde::de::DeserializeOwned>(text: &str, what: &str, path: &Path) ->
         .map_err(|e| ExperimentError::file(path, format!("corrupt `{what}` metadata: {e}")))
 }
 
+/// Fails on a NaN or infinite value, naming the tensor and the first bad index.
+fn check_finite(path: &Path, key: &str, view: &safetensors::tensor::TensorView<'_>) -> Result<()> {
+    let bad = match view.dtype() {
+        Dtype::F32 => view
+            .data()
+            .chunks_exact(4)
+            .position(|b| !f32::from_le_bytes([b[0], b[1], b[2], b[3]]).is_finite()),
+        Dtype::F64 => view
+            .data()
+            .chunks_exact(8)
+            .position(|b| !f64::from_le_bytes(b.try_into().expect("8-byte chunk")).is_finite()),
+        _ => None,
+    };
+    match bad {
+        None => Ok(()),
+        Some(index) => Err(ExperimentError::file(
+            path,
+            format!(
+                "the checkpoint's weights are not finite: tensor `{key}` holds a NaN or infinity at flat index {index} (the training diverged before it was written, or the file was altered)"
+            ),
+        )),
+    }
+}
+
+/// Checks that every optimiser tensor belongs to a parameter of this model and has its
+/// shape (AdamW's moments are parameter-shaped), and that the recorded ranks agree, so a
+/// damaged or foreign record is refused with the parameter named instead of panicking
+/// inside the optimiser.
+fn check_optimizer_record(
+    file: &SafeTensors<'_>,
+    model_ids: &BTreeMap<String, u64>,
+    optim_ids: &BTreeMap<String, u64>,
+    scalars: &BTreeMap<String, Scalar>,
+) -> std::result::Result<(), String> {
+    let mut parameters = BTreeMap::new();
+    for (name, id) in model_ids {
+        let view = file
+            .tensor(&format!("model.{name}"))
+            .map_err(|_| format!("parameter id recorded for `{name}`, which has no tensor"))?;
+        parameters.insert(*id, (name.as_str(), view.shape().to_vec()));
+    }
+    for (key, view) in file.tensors() {
+        let Some(name) = key.strip_prefix("optim.") else {
+            continue;
+        };
+        let id = optim_ids
+            .get(name)
+            .ok_or_else(|| format!("optimiser tensor `{name}` has no parameter id"))?;
+        let (parameter, shape) = parameters.get(id).ok_or_else(|| {
+            format!("optimiser tensor `{name}` belongs to no parameter of this model")
+        })?;
+        if view.shape() != shape.as_slice() {
+            return Err(format!(
+                "optimiser tensor `{name}` of parameter `{parameter}` has shape {:?}, the parameter {shape:?}",
+                view.shape()
+            ));
+        }
+        let rank = scalars.get(&format!("{id}.__rank"));
+        if let Some(Scalar::UInt(rank)) = rank
+            && *rank as usize != shape.len()
+        {
+            return Err(format!(
+                "optimiser state of parameter `{parameter}` records rank {rank}, the parameter has {}",
+                shape.len()
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The tensors under `prefix.` with the ids recorded for them.
 fn tensors_under(
     file: &SafeTensors<'_>,
     prefix: &str,
     ids: &BTreeMap<String, u64>,
+    path: &Path,
 ) -> Result<Vec<PackTensor>> {
     let mut out = Vec::new();
     let start = format!("{prefix}.");
@@ -208,6 +279,7 @@ fn tensors_under(
         let Some(name) = key.strip_prefix(&start) else {
             continue;
         };
+        check_finite(path, &key, &view)?;
         out.push(PackTensor::new(
             name.to_string(),
             burn_dtype(view.dtype())?,
@@ -283,7 +355,7 @@ pub fn load(path: &Path, fresh: Vlia) -> Result<Checkpoint> {
     let mut model = fresh;
     apply_all(
         &mut model,
-        tensors_under(&file, "model", &model_ids)?,
+        tensors_under(&file, "model", &model_ids, path)?,
         "model",
         path,
     )?;
@@ -291,7 +363,7 @@ pub fn load(path: &Path, fresh: Vlia) -> Result<Checkpoint> {
         // The EMA copy gets no ids of its own: it is never optimised.
         apply_all(
             ema,
-            tensors_under(&file, "ema", &BTreeMap::new())?,
+            tensors_under(&file, "ema", &BTreeMap::new(), path)?,
             "EMA",
             path,
         )?;
@@ -310,7 +382,13 @@ pub fn load(path: &Path, fresh: Vlia) -> Result<Checkpoint> {
                 "optim_paths",
                 path,
             )?;
-            let mut writer = Writer::new(tensors_under(&file, "optim", &ids)?);
+            check_optimizer_record(&file, &model_ids, &ids, &scalars).map_err(|problem| {
+                ExperimentError::file(
+                    path,
+                    format!("the optimiser state cannot be restored: {problem}"),
+                )
+            })?;
+            let mut writer = Writer::new(tensors_under(&file, "optim", &ids, path)?);
             for (key, value) in &scalars {
                 writer = writer.with_scalar(key, *value);
             }
@@ -339,6 +417,15 @@ pub fn path_for(dir: &Path, step: usize) -> PathBuf {
     dir.join(format!("step_{step:07}.safetensors"))
 }
 
+/// The step of a checkpoint named by [`path_for`] (`None` for other names).
+pub fn step_of_path(path: &Path) -> Option<usize> {
+    path.file_name()
+        .and_then(|n| n.to_str())
+        .and_then(|n| n.strip_prefix("step_"))
+        .and_then(|n| n.strip_suffix(".safetensors"))
+        .and_then(|n| n.parse::<usize>().ok())
+}
+
 /// The checkpoint with the highest step in `dir`, if any.
 pub fn latest(dir: &Path) -> Result<Option<PathBuf>> {
     let entries = match std::fs::read_dir(dir) {
@@ -349,13 +436,7 @@ pub fn latest(dir: &Path) -> Result<Option<PathBuf>> {
     let mut best: Option<(usize, PathBuf)> = None;
     for entry in entries {
         let path = entry.map_err(|e| ExperimentError::file(dir, e))?.path();
-        let step = path
-            .file_name()
-            .and_then(|n| n.to_str())
-            .and_then(|n| n.strip_prefix("step_"))
-            .and_then(|n| n.strip_suffix(".safetensors"))
-            .and_then(|n| n.parse::<usize>().ok());
-        if let Some(step) = step
+        if let Some(step) = step_of_path(&path)
             && best.as_ref().is_none_or(|(s, _)| step > *s)
         {
             best = Some((step, path));

@@ -22,6 +22,7 @@ use crate::training::checkpoint::{self, CheckpointMeta};
 use crate::training::ema;
 use crate::training::metrics_log::{MetricsLog, StepRecord};
 use crate::training::phase::{phase_of, total_steps};
+use crate::training::run_lock::RunLock;
 use crate::training::step_rng::step_rng;
 
 /// How to run a training.
@@ -113,10 +114,20 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
         )),
         (Some(path), true) => {
             let meta = checkpoint::read_meta(&path)?;
-            if training_part(&meta.config) != training_part(config) {
+            let changed: Vec<String> = vlia_core::config_diff::differences(
+                &training_part(&meta.config),
+                &training_part(config),
+            )
+            .iter()
+            .map(ToString::to_string)
+            .collect();
+            if !changed.is_empty() {
                 return Err(ExperimentError::file(
                     &path,
-                    "this checkpoint was written with a different config (sections other than [eval] differ): resume with the config it was trained with",
+                    format!(
+                        "this checkpoint was written with a different config ({}; checkpoint vs config; only [eval] may change): resume with the config it was trained with",
+                        changed.join(", ")
+                    ),
                 ));
             }
             let loaded = checkpoint::load(&path, fresh)?;
@@ -150,6 +161,11 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     let train = &config.train;
     let total = total_steps(train);
     let dir = options.out_dir.join("checkpoints");
+    // Held until the training returns: a second training of this folder is refused.
+    let _lock = RunLock::acquire(&options.out_dir)?;
+    for folder in [&options.out_dir, &dir] {
+        vlia_core::io::remove_stale_temporaries(folder)?;
+    }
     let start = starting_point(setup, options, &dir)?;
     let mut world = setup.generate_world(&options.progress)?;
     let stats = match start.stats {
@@ -284,7 +300,8 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
 }
 
 /// Removes the previous periodic checkpoint once a newer one is safely written; the
-/// checkpoint at the end of pre-training is kept (post-training variants start from it).
+/// checkpoint at the end of pre-training is kept (post-training variants start from it),
+/// and so are multiples of `train.keep_every`.
 fn prune(
     dir: &Path,
     previous: Option<&Path>,
@@ -293,8 +310,12 @@ fn prune(
     let Some(previous) = previous else {
         return Ok(());
     };
-    let keep =
-        train.pretrain_steps > 0 && previous == checkpoint::path_for(dir, train.pretrain_steps);
+    let step_of = |step: usize| previous == checkpoint::path_for(dir, step);
+    let end_of_pretraining = train.pretrain_steps > 0 && step_of(train.pretrain_steps);
+    let kept_for_curves = checkpoint::step_of_path(previous)
+        .zip(train.keep_every)
+        .is_some_and(|(step, every)| step % every == 0);
+    let keep = end_of_pretraining || kept_for_curves;
     if !keep {
         std::fs::remove_file(previous).map_err(|e| ExperimentError::file(previous, e))?;
     }

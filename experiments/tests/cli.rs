@@ -86,6 +86,14 @@ fn bad_configs_fail_naming_key_and_line() {
                 ":12:1: `embodiments[2].layout`",
             ],
         ),
+        (
+            "image_not_multiple_of_patch.toml",
+            vec!["image size 17 is not a multiple of the patch size 8"],
+        ),
+        (
+            "no_robot_demos.toml",
+            vec![":9:1: `world.robot_demos`", "data.human_fraction = 1.0"],
+        ),
     ];
     for (file, expected) in cases {
         let path = format!("experiments/configs/invalid/{file}");

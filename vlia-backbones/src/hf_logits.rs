@@ -19,7 +19,14 @@ pub fn paligemma_logits(
     pixel_values: Tensor<4>,
     input_ids: Tensor<2, Int>,
 ) -> Result<Tensor<3>> {
+    model.vision.check_pixels(&pixel_values)?;
     let [b, s] = input_ids.dims();
+    let pixel_batch = pixel_values.dims()[0];
+    if b != pixel_batch || s == 0 {
+        return Err(BackboneError::Invalid(format!(
+            "input_ids of shape [{b}, {s}] for {pixel_batch} images: give one non-empty id row per image"
+        )));
+    }
     let device = input_ids.device();
     let ids: Vec<i64> = input_ids
         .to_data()

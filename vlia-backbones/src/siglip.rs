@@ -104,6 +104,45 @@ pub struct Siglip {
 }
 
 impl Siglip {
+    /// The square side, in pixels, of the images this tower was built for (patch side
+    /// times patches per side, read off the weights).
+    pub fn image_side(&self) -> usize {
+        let patch = self.patch_embedding.weight.val().dims()[2];
+        let patches = self.position_embedding.val().dims()[0];
+        patch * patches.isqrt()
+    }
+
+    /// Checks `pixels` before they reach the convolution: a non-empty batch of 3-channel
+    /// images of exactly [`Self::image_side`] (anything else would crash the GEMM or drop
+    /// a border silently) with finite values.
+    pub fn check_pixels(&self, pixels: &Tensor<4>) -> crate::error::Result<()> {
+        let [b, c, h, w] = pixels.dims();
+        let side = self.image_side();
+        let problem = if b == 0 {
+            Some("the batch is empty".to_string())
+        } else if c != 3 {
+            Some(format!("{c} channels, the vision tower reads 3 (RGB)"))
+        } else if (h, w) != (side, side) {
+            Some(format!(
+                "images of {h}x{w} pixels, the vision tower reads {side}x{side}: resize them"
+            ))
+        } else {
+            None
+        };
+        if let Some(problem) = problem {
+            return Err(crate::error::BackboneError::Invalid(format!(
+                "pixel_values of shape [{b}, {c}, {h}, {w}]: {problem}"
+            )));
+        }
+        let finite = pixels.clone().is_finite().all().into_scalar::<bool>();
+        if !finite {
+            return Err(crate::error::BackboneError::Invalid(
+                "pixel_values hold NaN or infinite values".into(),
+            ));
+        }
+        Ok(())
+    }
+
     /// # Shapes
     /// - pixels: `[batch, 3, image_size, image_size]` in [-1, 1]
     /// - output: `[batch, patches, width]`

@@ -173,3 +173,52 @@ fn a_mismatched_checkpoint_lists_every_problem() {
     assert!(err.contains("mis-shaped: multi_modal_projector.linear.bias is [7] in the file, the config needs [48]"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn inputs_the_model_cannot_read_are_refused_before_it_runs() {
+    // Each of these crashed or silently misread before (issue 13): a zero batch segfaulted
+    // in the GEMM, other sizes panicked, NaN gave NaN logits, a larger image lost its border.
+    let device = Device::flex();
+    let (pixels, ids) = inputs(&device);
+    let [b, _, side, _] = pixels.dims();
+    let (model, config) = load_hf_paligemma(&fixture(), &device).unwrap();
+    let run = |pixels: Tensor<4>, ids: Tensor<2, Int>| {
+        paligemma_logits(&model, config.image_token_index, pixels, ids)
+            .err()
+            .map(|e| e.to_string())
+    };
+    let zeros = |b, c, h, w| Tensor::<4>::zeros([b, c, h, w], &device);
+    let cases = [
+        (zeros(0, 3, side, side), ids.clone(), "the batch is empty"),
+        (zeros(b, 3, side + 7, side + 7), ids.clone(), "resize them"),
+        (zeros(b, 3, side + 4, side + 4), ids.clone(), "resize them"),
+        (zeros(b, 4, side, side), ids.clone(), "4 channels"),
+        (zeros(b, 3, 3, 3), ids.clone(), "resize them"),
+        (
+            zeros(b + 1, 3, side, side),
+            ids.clone(),
+            "one non-empty id row per image",
+        ),
+        (
+            pixels.clone(),
+            Tensor::<2, Int>::zeros([b, 0], &device),
+            "one non-empty id row per image",
+        ),
+        (
+            pixels
+                .clone()
+                .slice_fill([0..1, 0..1, 0..1, 0..1], f32::NAN),
+            ids.clone(),
+            "NaN",
+        ),
+    ];
+    for (i, (p, t, expected)) in cases.into_iter().enumerate() {
+        let shape = p.dims();
+        let err = run(p, t).unwrap_or_else(|| panic!("case {i} ({shape:?}) was accepted"));
+        assert!(err.contains(expected), "case {i}: {err}");
+    }
+    assert!(
+        run(pixels, ids).is_none(),
+        "the fixture's own inputs still run"
+    );
+}

@@ -575,7 +575,42 @@ impl Validate for ExperimentConfig {
         self.train.check(&mut problems);
         self.eval.check(&mut problems);
         self.world.check(&self.model, &self.eval, &mut problems);
+        self.check_sources(&mut problems);
         problems
+    }
+}
+
+impl ExperimentConfig {
+    /// Each training phase must find data for the sources it mixes: pre-training reads
+    /// in-the-wild human clips; post-training mixes on-task human clips and robot demos
+    /// at `data.human_fraction`.
+    fn check_sources(&self, problems: &mut Vec<ConfigProblem>) {
+        let mut c = Checker {
+            prefix: "world",
+            problems,
+        };
+        let (w, f) = (&self.world, self.data.human_fraction);
+        if self.train.pretrain_steps > 0 {
+            c.check(w.human_wild_clips > 0, "human_wild_clips", || {
+                format!(
+                    "pre-training (train.pretrain_steps = {}) learns from in-the-wild clips: set at least 1, got 0",
+                    self.train.pretrain_steps
+                )
+            });
+        }
+        if self.train.steps > 0 {
+            c.check(f >= 1.0 || w.robot_demos > 0, "robot_demos", || {
+                format!(
+                    "post-training draws a share {:.2} of robot samples (data.human_fraction = {f}): set at least 1 demo, or data.human_fraction = 1.0",
+                    1.0 - f
+                )
+            });
+            c.check(f <= 0.0 || w.human_on_task_clips > 0, "human_on_task_clips", || {
+                format!(
+                    "post-training draws a share {f} of on-task human samples (data.human_fraction): set at least 1 clip, or data.human_fraction = 0.0"
+                )
+            });
+        }
     }
 }
 

@@ -13,6 +13,10 @@ pub fn run(registry: &Registry, file: &Path) -> Result<(), String> {
             file.display()
         )
     })?;
+    // What `vlia train` derives before its first step (model sizes against the image,
+    // the embodiments GazeWorld needs), so that "ok" here means train accepts it too.
+    experiments::run_setup::RunSetup::new(&config, registry)
+        .map_err(|e| format!("{}: {e}", file.display()))?;
     println!(
         "{}: ok (run `{}`, preset {:?}, horizon {}, {} embodiment{}, {} training steps)",
         file.display(),

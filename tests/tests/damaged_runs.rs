@@ -3,7 +3,8 @@
 //! optimiser moment, a NaN weight) is refused with the tensor named instead of a panic;
 //! a metrics line torn by a full disk and a temporary left by a killed checkpoint write do
 //! not stop `--resume`; evaluating with a config that changes what the weights mean is
-//! refused with the keys and both values named.
+//! refused with the keys and both values named; a batch that cannot fit in memory is
+//! refused before any work.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -211,4 +212,25 @@ fn evaluating_with_a_config_that_changes_the_meaning_is_refused() {
     inference.model.cot = false;
     let fine = RunSetup::new(&inference, &registry).unwrap();
     experiments::evaluation::report::load_for_eval(&trained.checkpoint, &fine, &device).unwrap();
+}
+
+#[test]
+fn a_batch_far_beyond_the_machines_memory_is_refused_up_front() {
+    let registry = vlia_embodiments::builtin_registry();
+    let mut config = setup().config;
+    // ~27 TB of activations at the tiny preset's ~2.7 MB per sample.
+    config.train.batch_size = 10_000_000;
+    let setup = RunSetup::new(&config, &registry).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let error = train(&setup, &options(dir.path(), false, None))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("train.batch_size = 10000000 needs about"),
+        "{error}"
+    );
+    assert!(error.contains("use a batch of at most"), "{error}");
+    // Refused before generating data or running a step (metrics start after both).
+    assert!(!dir.path().join("checkpoints").exists());
+    assert!(!dir.path().join("metrics.jsonl").exists());
 }

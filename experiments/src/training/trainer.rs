@@ -155,6 +155,32 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
     }
 }
 
+/// Refuses a batch whose estimated step memory exceeds the machine's memory, before any
+/// work: running out mid-step aborts the process without a checkpoint.
+fn check_step_fits(setup: &RunSetup, parameters: usize) -> Result<()> {
+    use sysinfo::{MemoryRefreshKind, RefreshKind, System};
+    use vlia_heads::memory_estimate::training_step_bytes;
+    let system = System::new_with_specifics(
+        RefreshKind::nothing().with_memory(MemoryRefreshKind::nothing().with_ram()),
+    );
+    let total = system.total_memory() as f64;
+    let batch = setup.config.train.batch_size;
+    let needed = training_step_bytes(&setup.model_config, batch, parameters);
+    // Unknown machine memory (0): nothing to compare with.
+    if total == 0.0 || needed <= total {
+        return Ok(());
+    }
+    let fixed = training_step_bytes(&setup.model_config, 0, parameters);
+    let per_sample = training_step_bytes(&setup.model_config, 1, parameters) - fixed;
+    let fits = ((total - fixed) / per_sample).floor().max(0.0) as usize;
+    let gib = |b: f64| b / (1u64 << 30) as f64;
+    Err(ExperimentError::Invalid(format!(
+        "train.batch_size = {batch} needs about {:.1} GiB per training step (estimated from the model's sizes), but this machine has {:.1} GiB: use a batch of at most {fits}",
+        gib(needed),
+        gib(total)
+    )))
+}
+
 /// Trains `setup`'s config; see [`TrainOptions`].
 pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     let config = &setup.config;
@@ -167,6 +193,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         vlia_core::io::remove_stale_temporaries(folder)?;
     }
     let start = starting_point(setup, options, &dir)?;
+    check_step_fits(setup, start.model.num_params())?;
     let mut world = setup.generate_world(&options.progress)?;
     let stats = match start.stats {
         Some(s) => s,

@@ -142,10 +142,13 @@ fn the_shipped_ablation_runs_in_miniature() {
             "success_ood_position",
             "success_ood_object",
             "success_ood_scene",
+            "grasp_id",
+            "closest_approach_cm_id",
         ] {
             assert!(summary.get(key).is_some(), "{}: no {key}", v["name"]);
         }
         assert!(summary["success_id"].is_f64(), "{}", v["name"]);
+        assert!(summary["closest_approach_cm_id"].as_f64().unwrap() > 0.0);
     }
     let gates = results["gates"].as_array().unwrap();
     assert_eq!(gates.len(), 5);
@@ -157,10 +160,10 @@ fn the_shipped_ablation_runs_in_miniature() {
             .lines()
             .find(|l| l.starts_with(&format!("| {name} |")))
             .unwrap_or_else(|| panic!("no row for {name} in\n{table}"));
-        // Four split cells of the form `s/n (..%, ..-..%)`.
+        // Four split cells and the ID grasp rate, of the form `s/n (..%, ..-..%)`.
         assert_eq!(
             line.matches("%, ").count(),
-            4 + usize::from(line.contains("chance")),
+            5 + usize::from(line.contains("chance")),
             "{line}"
         );
     }

@@ -1,6 +1,6 @@
 //! Charts with axes and labels (plotters, with the DejaVu font bundled by the `dejavu`
-//! crate so that no system font is needed): the loss curve of a training and the success
-//! rates of an ablation.
+//! crate so that no system font is needed): the loss curve of a training, the success
+//! rates of an ablation, and learning curves of held-out metrics.
 
 use std::path::Path;
 use std::sync::Once;
@@ -208,6 +208,95 @@ pub fn grouped_rates(
         .label_font(("sans-serif", 13))
         .draw()
         .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+/// One line of a learning-curve panel: (step, value) points.
+pub struct CurveLine {
+    pub name: String,
+    pub colour: RGBColor,
+    pub points: Vec<(usize, f64)>,
+}
+
+/// One panel of [`learning_curves`]: a title, the y axis and its lines.
+pub struct CurvePanel {
+    pub title: String,
+    pub y_desc: String,
+    pub lines: Vec<CurveLine>,
+}
+
+/// Held-out metrics against the training step, one panel above the other.
+pub fn learning_curves(panels: &[CurvePanel], path: &Path) -> Result<()> {
+    register_font();
+    let err = plot_error(path);
+    let last = panels
+        .iter()
+        .flat_map(|p| p.lines.iter().flat_map(|l| l.points.iter().map(|p| p.0)))
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    let root =
+        BitMapBackend::new(path, (900, 330 * panels.len().max(1) as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    for (panel, area) in panels
+        .iter()
+        .zip(root.split_evenly((panels.len().max(1), 1)))
+    {
+        let hi = panel
+            .lines
+            .iter()
+            .flat_map(|l| l.points.iter().map(|p| p.1))
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max);
+        let hi = if hi > 0.0 { hi * 1.1 } else { 1.0 };
+        let mut chart = ChartBuilder::on(&area)
+            .caption(&panel.title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0..last, 0.0..hi)
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("training step")
+            .y_desc(&panel.y_desc)
+            .light_line_style(WHITE)
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        for line in &panel.lines {
+            let colour = line.colour;
+            let points: Vec<(usize, f64)> = line
+                .points
+                .iter()
+                .copied()
+                .filter(|p| p.1.is_finite())
+                .collect();
+            chart
+                .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
+                .map_err(|e| err(e.to_string()))?
+                .label(line.name.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            chart
+                .draw_series(
+                    points
+                        .into_iter()
+                        .map(|p| Circle::new(p, 3, colour.filled())),
+                )
+                .map_err(|e| err(e.to_string()))?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+    }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }

@@ -70,6 +70,15 @@ enum Command {
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
     },
+    /// Learning curves: evaluate every checkpoint a run kept (`train.keep_every`) as `eval`
+    /// does, reusing earlier reports, and draw `<run>/learning_curves.png`.
+    Curves {
+        /// The experiment TOML the run was trained with (its [eval] section is used).
+        #[arg(long)]
+        config: PathBuf,
+        #[arg(long, default_value = "flex")]
+        device: vlia_core::DeviceChoice,
+    },
     /// Evaluate a checkpoint: offline human metrics, closed-loop success in every split,
     /// intention transfer, counterfactual following and a prediction figure.
     Eval {
@@ -145,6 +154,7 @@ fn main() -> ExitCode {
             cot,
             device,
         } => commands::eval::run(&registry, &checkpoint, &config, cot, device),
+        Command::Curves { config, device } => commands::curves::run(&registry, &config, device),
         Command::Ablate {
             config,
             preset,

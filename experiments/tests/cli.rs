@@ -272,5 +272,25 @@ fn train_then_eval_the_smoke_config() {
         "{}",
         text(&out.stderr)
     );
+
+    // Learning curves over the kept checkpoints (the end of pre-training and the last),
+    // then again: the reports are reused, so the table is identical.
+    let curves = |dir: &Path| {
+        let out = vlia_in(dir, &["curves", "--config", config]);
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        (text(&out.stdout), text(&out.stderr))
+    };
+    let (first, log) = curves(&dir);
+    assert_eq!(log.matches("evaluating step").count(), 2, "{log}");
+    let rows: Vec<&str> = first
+        .lines()
+        .filter(|l| l.starts_with("| 20 |") || l.starts_with("| 40 |"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{first}");
+    assert!(run.join("learning_curves.png").exists());
+    assert!(run.join("curves/step_0000040.json").exists());
+    let (second, log) = curves(&dir);
+    assert_eq!(log.matches("evaluating step").count(), 0, "{log}");
+    assert_eq!(first, second);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,0 +1,201 @@
+//! `vlia curves`: learning curves of held-out metrics. Every checkpoint a run kept
+//! (`train.keep_every`) is evaluated as `vlia eval` would; reports are written per
+//! checkpoint and reused on the next call while the config's evaluation part is unchanged,
+//! so adding checkpoints only evaluates the new ones.
+
+use std::path::{Path, PathBuf};
+
+use experiments::ablation::results::VariantSummary;
+use experiments::evaluation::report::load_for_eval;
+use experiments::evaluation::{EvalOptions, EvalReport, evaluate};
+use experiments::figures::{CurveLine, CurvePanel, learning_curves};
+use experiments::run_setup::{ProgressOutput, RunSetup};
+use experiments::training::checkpoint;
+use plotters::style::RGBColor;
+use serde::{Deserialize, Serialize};
+use vlia_core::{DeviceChoice, ExperimentConfig, Registry, load_config};
+use vlia_sim::scene::Split;
+
+/// One evaluated checkpoint.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct Point {
+    step: usize,
+    /// The config it was evaluated with: a report is reused only under the same one.
+    config: ExperimentConfig,
+    summary: VariantSummary,
+    report: EvalReport,
+}
+
+fn checkpoints(dir: &Path) -> Result<Vec<(usize, PathBuf)>, String> {
+    let entries = std::fs::read_dir(dir).map_err(|e| {
+        format!(
+            "{}: {e} (train the config first; `train.keep_every` keeps checkpoints for curves)",
+            dir.display()
+        )
+    })?;
+    let mut found: Vec<(usize, PathBuf)> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter_map(|p| checkpoint::step_of_path(&p).map(|s| (s, p)))
+        .collect();
+    found.sort();
+    Ok(found)
+}
+
+pub fn run(registry: &Registry, config_path: &Path, device: DeviceChoice) -> Result<(), String> {
+    let config: ExperimentConfig = load_config(config_path, registry).map_err(|e| e.to_string())?;
+    let setup = RunSetup::new(&config, registry).map_err(|e| e.to_string())?;
+    let device = device.device().map_err(|e| e.to_string())?;
+    let run_dir = config.run.output_dir.join(&config.run.name);
+    let found = checkpoints(&run_dir.join("checkpoints"))?;
+    if found.is_empty() {
+        return Err(format!(
+            "{}: no checkpoints to evaluate",
+            run_dir.join("checkpoints").display()
+        ));
+    }
+    let out_dir = run_dir.join("curves");
+    let mut points = Vec::new();
+    for (i, (step, path)) in found.iter().enumerate() {
+        let report_path = out_dir.join(format!("step_{step:07}.json"));
+        let reused = std::fs::read(&report_path)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Point>(&b).ok())
+            .filter(|p| p.config == config);
+        let point = match reused {
+            Some(p) => p,
+            None => {
+                eprintln!("[{}/{}] evaluating step {step}", i + 1, found.len());
+                let (model, stats) =
+                    load_for_eval(path, &setup, &device).map_err(|e| e.to_string())?;
+                let report = evaluate(
+                    &setup,
+                    &model,
+                    &stats,
+                    &EvalOptions {
+                        device: device.clone(),
+                        splits: Split::ALL.to_vec(),
+                        cot: config.model.cot,
+                        figure_dir: None,
+                        progress: ProgressOutput::Terminal,
+                    },
+                )
+                .map_err(|e| e.to_string())?;
+                let point = Point {
+                    step: *step,
+                    config: config.clone(),
+                    summary: VariantSummary::of(&config, &report),
+                    report,
+                };
+                let json = serde_json::to_vec_pretty(&point).map_err(|e| e.to_string())?;
+                vlia_core::io::atomic_write(&report_path, &json).map_err(|e| e.to_string())?;
+                point
+            }
+        };
+        points.push(point);
+    }
+    let figure = run_dir.join("learning_curves.png");
+    learning_curves(&panels(&points), &figure).map_err(|e| e.to_string())?;
+    println!(
+        "| step | ID success | ID grasped | ID closest approach, cm | gaze, intention frames % | centre guess % |"
+    );
+    println!("|---|---|---|---|---|---|");
+    let cell = |v: Option<f64>, scale: f64| v.map_or("n/a".into(), |v| format!("{:.1}", v * scale));
+    for p in &points {
+        let s = &p.summary;
+        println!(
+            "| {} | {} | {} | {} | {} | {} |",
+            p.step,
+            cell(s.success.get("success_id").copied().flatten(), 100.0),
+            cell(s.grasp.get("grasp_id").copied().flatten(), 100.0),
+            cell(
+                s.closest_approach_cm
+                    .get("closest_approach_cm_id")
+                    .copied()
+                    .flatten(),
+                1.0
+            ),
+            cell(s.gaze_error_intention_pct, 1.0),
+            cell(s.centre_guess_intention_pct, 1.0),
+        );
+    }
+    println!(
+        "written: {} and {} (success and grasp in %)",
+        out_dir.display(),
+        figure.display()
+    );
+    Ok(())
+}
+
+fn line(
+    name: &str,
+    colour: RGBColor,
+    points: &[Point],
+    value: impl Fn(&Point) -> Option<f64>,
+) -> CurveLine {
+    CurveLine {
+        name: name.to_string(),
+        colour,
+        points: points
+            .iter()
+            .filter_map(|p| value(p).map(|v| (p.step, v)))
+            .collect(),
+    }
+}
+
+fn panels(points: &[Point]) -> Vec<CurvePanel> {
+    let id = |map: &std::collections::BTreeMap<String, Option<f64>>, key: &str| {
+        map.get(key).copied().flatten()
+    };
+    let grey = RGBColor(120, 120, 120);
+    let mut panels = vec![
+        CurvePanel {
+            title: "closed loop, ID scenes".into(),
+            y_desc: "share of episodes".into(),
+            lines: vec![
+                line("success", RGBColor(0, 120, 0), points, |p| {
+                    id(&p.summary.success, "success_id")
+                }),
+                line(
+                    "grasped the instructed object",
+                    RGBColor(0, 0, 200),
+                    points,
+                    |p| id(&p.summary.grasp, "grasp_id"),
+                ),
+            ],
+        },
+        CurvePanel {
+            title: "closest approach of a pinch point to the instructed object (ID median)".into(),
+            y_desc: "cm (grasp < 3)".into(),
+            lines: vec![
+                line("closest approach", RGBColor(200, 0, 0), points, |p| {
+                    id(&p.summary.closest_approach_cm, "closest_approach_cm_id")
+                }),
+                line("grasp radius", grey, points, |_| Some(3.0)),
+            ],
+        },
+    ];
+    if points
+        .iter()
+        .any(|p| p.summary.gaze_error_intention_pct.is_some())
+    {
+        panels.push(CurvePanel {
+            title: "held-out human gaze error, intention frames".into(),
+            y_desc: "% of the image diagonal".into(),
+            lines: vec![
+                line("model", RGBColor(200, 0, 0), points, |p| {
+                    p.summary.gaze_error_intention_pct
+                }),
+                line("centre guess", grey, points, |p| {
+                    p.summary.centre_guess_intention_pct
+                }),
+                line(
+                    "nearest object to the hand",
+                    RGBColor(0, 0, 200),
+                    points,
+                    |p| p.summary.nearest_object_intention_pct,
+                ),
+            ],
+        });
+    }
+    panels
+}

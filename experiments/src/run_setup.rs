@@ -9,7 +9,7 @@ use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use vlia_backbones::tokenizer::WordTokenizer;
-use vlia_core::config::ExperimentConfig;
+use vlia_core::config::{ExperimentConfig, IntentionEmbedding};
 use vlia_core::delta_actions::to_delta;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::{ActionMask, Embodiment, Registry};
@@ -87,10 +87,22 @@ impl RunSetup {
         static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
         let _guard = INIT.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         device.seed(self.config.run.seed);
-        let model = self
+        let mut model = self
             .model_config
             .init(device)
             .map_err(|e| ExperimentError::Invalid(format!("cannot build the model: {e}")))?;
+        // A head without tokens (pi0-like) has no table to start.
+        if self.config.model.intention_embedding == IntentionEmbedding::Fourier
+            && self.builder.head.num_classes() > 0
+        {
+            let [classes, width] = model.intention_embed.weight.val().dims();
+            let rms = vlia_backbones::gemma::embedding_std(width);
+            let table =
+                vlia_heads::intention::fourier_table(self.builder.head.as_ref(), width, rms)?;
+            model.intention_embed.weight = Param::from_tensor(
+                Tensor::<1>::from_floats(table.as_slice(), device).reshape([classes, width]),
+            );
+        }
         // Burn initialises parameters lazily, on first use; draw them now, under the lock.
         model.visit(&mut TouchParams);
         Ok(model)

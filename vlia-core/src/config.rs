@@ -155,9 +155,26 @@ pub struct ModelConfig {
     /// How a gaze point is read from the predicted token distribution.
     #[serde(default)]
     pub intention_decode: IntentionDecode,
+    /// How the intention tokens' embedding table starts (it is learned either way).
+    #[serde(default)]
+    pub intention_embedding: IntentionEmbedding,
     /// Sizes that replace the preset's (absent = the preset's).
     #[serde(default)]
     pub size: ModelSize,
+}
+
+/// The starting point of the intention tokens' embedding table.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IntentionEmbedding {
+    /// Independent random rows: a bin no training sample used stays random, so the
+    /// expert cannot act on it.
+    #[default]
+    Random,
+    /// Fourier features of the point each token names: neighbouring bins start with
+    /// neighbouring embeddings, so an intention at a position no demonstration had still
+    /// means a place (as PaliGemma's pre-trained `<loc>` tokens do).
+    Fourier,
 }
 
 /// How the predicted intention is read out.
@@ -205,6 +222,7 @@ impl Default for ModelConfig {
             robot_intention: RobotIntention::default(),
             intention_head: IntentionHeadConfig::default(),
             intention_decode: IntentionDecode::default(),
+            intention_embedding: IntentionEmbedding::default(),
             size: ModelSize::default(),
         }
     }

@@ -2,6 +2,7 @@
 //! (`[model.intention_head] kind = ...`).
 
 mod axis_bins;
+mod fourier_embedding;
 mod grid_bins;
 mod loc_tokens;
 mod no_intention;
@@ -12,6 +13,7 @@ use burn::prelude::*;
 use burn::tensor::activation::log_softmax;
 
 pub use axis_bins::AxisBins;
+pub use fourier_embedding::fourier_table;
 pub use grid_bins::GridBins;
 pub use loc_tokens::LocTokens;
 pub use no_intention::NoIntention;

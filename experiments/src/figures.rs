@@ -24,6 +24,22 @@ fn register_font() {
     });
 }
 
+/// The boxed legend of every chart here.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    font_size: u32,
+) -> std::result::Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", font_size))
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
 fn plot_error(path: &Path) -> impl Fn(String) -> ExperimentError + '_ {
     move |e| ExperimentError::file(path, format!("cannot draw the chart: {e}"))
 }
@@ -109,14 +125,7 @@ pub fn loss_curve(records: &[StepRecord], path: &Path) -> Result<()> {
                 )
             });
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerLeft)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
+    draw_legend(&mut chart, SeriesLabelPosition::LowerLeft, 14).map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }
@@ -200,14 +209,7 @@ pub fn grouped_rates(
             .draw_series(whiskers)
             .map_err(|e| err(e.to_string()))?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }
@@ -288,14 +290,7 @@ pub fn learning_curves(panels: &[CurvePanel], path: &Path) -> Result<()> {
                 )
                 .map_err(|e| err(e.to_string()))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(|e| err(e.to_string()))?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(&err)?;
     }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())

@@ -99,6 +99,26 @@ impl VariantSummary {
     }
 }
 
+impl VariantSummary {
+    /// The ID success rate (`None` when ID was not evaluated).
+    pub fn success_id(&self) -> Option<f64> {
+        self.success.get("success_id").copied().flatten()
+    }
+
+    /// The share of ID episodes that held the instructed object.
+    pub fn grasp_id(&self) -> Option<f64> {
+        self.grasp.get("grasp_id").copied().flatten()
+    }
+
+    /// The median closest approach in ID episodes, cm.
+    pub fn closest_approach_cm_id(&self) -> Option<f64> {
+        self.closest_approach_cm
+            .get("closest_approach_cm_id")
+            .copied()
+            .flatten()
+    }
+}
+
 /// How long one training took (`None` when a finished run was reused).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct JobTiming {

@@ -15,6 +15,7 @@ use plotters::style::RGBColor;
 use serde::{Deserialize, Serialize};
 use vlia_core::{DeviceChoice, ExperimentConfig, Registry, load_config};
 use vlia_sim::scene::Split;
+use vlia_sim::sim::SimConfig;
 
 /// One evaluated checkpoint.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -105,15 +106,9 @@ pub fn run(registry: &Registry, config_path: &Path, device: DeviceChoice) -> Res
         println!(
             "| {} | {} | {} | {} | {} | {} |",
             p.step,
-            cell(s.success.get("success_id").copied().flatten(), 100.0),
-            cell(s.grasp.get("grasp_id").copied().flatten(), 100.0),
-            cell(
-                s.closest_approach_cm
-                    .get("closest_approach_cm_id")
-                    .copied()
-                    .flatten(),
-                1.0
-            ),
+            cell(s.success_id(), 100.0),
+            cell(s.grasp_id(), 100.0),
+            cell(s.closest_approach_cm_id(), 1.0),
             cell(s.gaze_error_intention_pct, 1.0),
             cell(s.centre_guess_intention_pct, 1.0),
         );
@@ -143,9 +138,7 @@ fn line(
 }
 
 fn panels(points: &[Point]) -> Vec<CurvePanel> {
-    let id = |map: &std::collections::BTreeMap<String, Option<f64>>, key: &str| {
-        map.get(key).copied().flatten()
-    };
+    let grasp_radius_cm = 100.0 * SimConfig::default().grasp_radius;
     let grey = RGBColor(120, 120, 120);
     let mut panels = vec![
         CurvePanel {
@@ -153,13 +146,13 @@ fn panels(points: &[Point]) -> Vec<CurvePanel> {
             y_desc: "share of episodes".into(),
             lines: vec![
                 line("success", RGBColor(0, 120, 0), points, |p| {
-                    id(&p.summary.success, "success_id")
+                    p.summary.success_id()
                 }),
                 line(
                     "grasped the instructed object",
                     RGBColor(0, 0, 200),
                     points,
-                    |p| id(&p.summary.grasp, "grasp_id"),
+                    |p| p.summary.grasp_id(),
                 ),
             ],
         },
@@ -168,9 +161,9 @@ fn panels(points: &[Point]) -> Vec<CurvePanel> {
             y_desc: "cm (grasp < 3)".into(),
             lines: vec![
                 line("closest approach", RGBColor(200, 0, 0), points, |p| {
-                    id(&p.summary.closest_approach_cm, "closest_approach_cm_id")
+                    p.summary.closest_approach_cm_id()
                 }),
-                line("grasp radius", grey, points, |_| Some(3.0)),
+                line("grasp radius", grey, points, |_| Some(grasp_radius_cm)),
             ],
         },
     ];

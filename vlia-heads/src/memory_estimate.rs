@@ -70,6 +70,9 @@ mod tests {
         for (c, measured) in [(tiny, 2.7e6), (small, 23.6e6)] {
             let slope = training_step_bytes(&c, 2, 0) - training_step_bytes(&c, 1, 0);
             let ratio = slope / measured;
+            println!(
+                "estimated {slope:.0} bytes per sample, measured {measured}: ratio {ratio:.2}"
+            );
             assert!((0.75..1.33).contains(&ratio), "slope {slope} vs {measured}");
         }
     }

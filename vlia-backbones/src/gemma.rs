@@ -3,9 +3,9 @@
 //! lm_head tied to the embedding. Reads like HF `modeling_gemma.py`, one block per
 //! screen.
 
+use crate::activation::gelu_tanh;
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::gelu_approximate;
 
 use crate::attention::{attend, merge_heads, repeat_kv, split_heads};
 use crate::kv_cache::{KvCache, LayerCache};
@@ -162,7 +162,7 @@ pub struct GemmaMlp {
 
 impl GemmaMlp {
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let gate = gelu_approximate(self.gate_proj.forward(x.clone()));
+        let gate = gelu_tanh(self.gate_proj.forward(x.clone()));
         self.down_proj.forward(gate * self.up_proj.forward(x))
     }
 }

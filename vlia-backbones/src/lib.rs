@@ -7,6 +7,7 @@
 //! (prefix-LM) masks ([`mask`]), and import of Hugging Face PaliGemma checkpoints
 //! ([`hf_config`], [`hf_import`], [`hf_logits`]).
 
+pub mod activation;
 pub mod attention;
 pub mod error;
 pub mod gemma;

@@ -2,11 +2,11 @@
 //! embedding, pre-LayerNorm transformer blocks with a tanh-GELU MLP, and a final
 //! LayerNorm. Reads like HF `modeling_siglip.py`.
 
+use crate::activation::gelu_tanh;
 use burn::module::Param;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::gelu_approximate;
 
 use crate::attention::{attend, merge_heads, split_heads};
 
@@ -86,7 +86,7 @@ impl SiglipLayer {
         let k = split_heads(self.k_proj.forward(h.clone()), self.num_heads, head_dim);
         let v = split_heads(self.v_proj.forward(h), self.num_heads, head_dim);
         let x = x + self.out_proj.forward(merge_heads(attend(q, k, v, None)));
-        let h = self.fc2.forward(gelu_approximate(
+        let h = self.fc2.forward(gelu_tanh(
             self.fc1.forward(self.layer_norm2.forward(x.clone())),
         ));
         x + h

@@ -5,6 +5,7 @@ pub mod checkpoint;
 pub mod ema;
 pub mod metrics_log;
 pub mod phase;
+pub mod prefetch;
 pub mod run_lock;
 pub mod step_rng;
 pub mod trainer;

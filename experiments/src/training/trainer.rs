@@ -22,8 +22,8 @@ use crate::training::checkpoint::{self, CheckpointMeta};
 use crate::training::ema;
 use crate::training::metrics_log::{MetricsLog, StepRecord};
 use crate::training::phase::{phase_of, total_steps};
+use crate::training::prefetch::{BatchPrefetcher, PreparedBatch};
 use crate::training::run_lock::RunLock;
-use crate::training::step_rng::step_rng;
 
 /// How to run a training.
 #[derive(Clone, Debug)]
@@ -205,7 +205,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         toml::to_string_pretty(config).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
     vlia_core::io::atomic_write(&options.out_dir.join("config.toml"), config_text.as_bytes())?;
     stats.save(&options.out_dir.join("norm_stats.json"))?;
-    let mut data = TrainingData::new(setup, world, stats.clone())?;
+    let data = TrainingData::new(setup, world, stats.clone())?;
     let metrics_path = options.out_dir.join("metrics.jsonl");
     let mut log = MetricsLog::open(&metrics_path, start.step)?;
 
@@ -218,6 +218,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     let mut frozen = false;
     let mut step = start.step;
     let end = options.stop_after.map_or(total, |s| s.min(total));
+    let mut batches = BatchPrefetcher::spawn(data, train.clone(), config.run.seed, step..end)?;
     let bar = options
         .progress
         .bar(total as u64, &format!("training {}", config.run.name))?;
@@ -237,8 +238,8 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
             frozen = want_frozen;
         }
         let step_started = Instant::now();
-        let mut rng = step_rng(config.run.seed, step);
-        let batch = data.batch(at.phase, train.batch_size, &mut rng)?;
+        // The batch and the generator of this step, which goes on into the loss.
+        let PreparedBatch { batch, mut rng, .. } = batches.next(step)?;
         let inputs = setup.builder.inputs(&batch, &device)?;
         let targets = setup.builder.targets(&batch, &device)?;
         let settings = setup.settings_for(at.phase);

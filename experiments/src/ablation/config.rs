@@ -92,8 +92,13 @@ pub fn slug(name: &str) -> String {
 impl AblationConfig {
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| ExperimentError::file(path, e))?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and checks ablation text; `path` names it in messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
         let config: AblationConfig =
-            toml::from_str(&text).map_err(|e| ExperimentError::file(path, format!("{e}")))?;
+            toml::from_str(text).map_err(|e| ExperimentError::file(path, format!("{e}")))?;
         if config.variants.is_empty() {
             return Err(ExperimentError::file(
                 path,

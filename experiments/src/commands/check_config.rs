@@ -2,21 +2,12 @@
 
 use std::path::Path;
 
-use vlia_core::{ExperimentConfig, Registry, load_config};
+use vlia_core::Registry;
 
 pub fn run(registry: &Registry, file: &Path) -> Result<(), String> {
-    let config: ExperimentConfig = load_config(file, registry).map_err(|e| {
-        let n = e.problems.len();
-        format!(
-            "{e}\n{n} problem{} found in {}",
-            if n == 1 { "" } else { "s" },
-            file.display()
-        )
-    })?;
     // What `vlia train` derives before its first step (model sizes against the image,
     // the embodiments GazeWorld needs), so that "ok" here means train accepts it too.
-    experiments::run_setup::RunSetup::new(&config, registry)
-        .map_err(|e| format!("{}: {e}", file.display()))?;
+    let (config, _) = super::load_run(registry, file)?;
     println!(
         "{}: ok (run `{}`, preset {:?}, horizon {}, {} embodiment{}, {} training steps)",
         file.display(),

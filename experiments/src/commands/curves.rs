@@ -9,11 +9,11 @@ use experiments::ablation::results::VariantSummary;
 use experiments::evaluation::report::load_for_eval;
 use experiments::evaluation::{EvalOptions, EvalReport, evaluate};
 use experiments::figures::{CurveLine, CurvePanel, learning_curves};
-use experiments::run_setup::{ProgressOutput, RunSetup};
+use experiments::run_setup::ProgressOutput;
 use experiments::training::checkpoint;
 use plotters::style::RGBColor;
 use serde::{Deserialize, Serialize};
-use vlia_core::{DeviceChoice, ExperimentConfig, Registry, load_config};
+use vlia_core::{DeviceChoice, ExperimentConfig, Registry};
 use vlia_sim::scene::Split;
 use vlia_sim::sim::SimConfig;
 
@@ -43,8 +43,7 @@ fn checkpoints(dir: &Path) -> Result<Vec<(usize, PathBuf)>, String> {
 }
 
 pub fn run(registry: &Registry, config_path: &Path, device: DeviceChoice) -> Result<(), String> {
-    let config: ExperimentConfig = load_config(config_path, registry).map_err(|e| e.to_string())?;
-    let setup = RunSetup::new(&config, registry).map_err(|e| e.to_string())?;
+    let (config, setup) = super::load_run(registry, config_path)?;
     let device = device.device().map_err(|e| e.to_string())?;
     let run_dir = config.run.output_dir.join(&config.run.name);
     let found = checkpoints(&run_dir.join("checkpoints"))?;

@@ -4,8 +4,8 @@ use std::path::Path;
 
 use experiments::evaluation::report::load_for_eval;
 use experiments::evaluation::{EvalOptions, evaluate};
-use experiments::run_setup::{ProgressOutput, RunSetup};
-use vlia_core::{DeviceChoice, ExperimentConfig, Registry, load_config};
+use experiments::run_setup::ProgressOutput;
+use vlia_core::{DeviceChoice, Registry};
 use vlia_sim::scene::Split;
 
 pub fn run(
@@ -15,8 +15,7 @@ pub fn run(
     cot: Option<bool>,
     device: DeviceChoice,
 ) -> Result<(), String> {
-    let config: ExperimentConfig = load_config(config_path, registry).map_err(|e| e.to_string())?;
-    let setup = RunSetup::new(&config, registry).map_err(|e| e.to_string())?;
+    let (config, setup) = super::load_run(registry, config_path)?;
     let device = device.device().map_err(|e| e.to_string())?;
     let (model, stats) = load_for_eval(checkpoint, &setup, &device).map_err(|e| e.to_string())?;
     let out_dir = config.run.output_dir.join(&config.run.name).join("eval");

@@ -9,3 +9,23 @@ pub mod eval_scripted;
 pub mod gen_data;
 pub mod hf_logits;
 pub mod train;
+
+use std::path::Path;
+
+use experiments::run_setup::RunSetup;
+use vlia_core::{ExperimentConfig, Registry, load_config};
+
+/// Reads a config file and derives its run as `vlia train` does; every problem names
+/// the file (`check-config` and the commands that run a config share this).
+pub fn load_run(registry: &Registry, path: &Path) -> Result<(ExperimentConfig, RunSetup), String> {
+    let config: ExperimentConfig = load_config(path, registry).map_err(|e| {
+        let n = e.problems.len();
+        format!(
+            "{e}\n{n} problem{} found in {}",
+            if n == 1 { "" } else { "s" },
+            path.display()
+        )
+    })?;
+    let setup = RunSetup::new(&config, registry).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok((config, setup))
+}

@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
-use experiments::run_setup::{ProgressOutput, RunSetup};
+use experiments::run_setup::ProgressOutput;
 use experiments::training::{TrainOptions, train};
-use vlia_core::{DeviceChoice, ExperimentConfig, Registry, load_config};
+use vlia_core::{DeviceChoice, Registry};
 
 pub fn run(
     registry: &Registry,
@@ -13,8 +13,7 @@ pub fn run(
     stop_after: Option<usize>,
     device: DeviceChoice,
 ) -> Result<(), String> {
-    let config: ExperimentConfig = load_config(config_path, registry).map_err(|e| e.to_string())?;
-    let setup = RunSetup::new(&config, registry).map_err(|e| e.to_string())?;
+    let (config, setup) = super::load_run(registry, config_path)?;
     let out_dir = config.run.output_dir.join(&config.run.name);
     let outcome = train(
         &setup,

@@ -1,12 +1,13 @@
-//! Crash consistency: `vlia train` killed with SIGKILL at random moments (while generating
-//! data, between steps, during a checkpoint write), then started again (with `--resume`
-//! once a checkpoint exists), ends with metrics and weights bit-identical to an
-//! uninterrupted run. The number of kills is bounded; their moments are drawn from a seeded
-//! generator over the uninterrupted run's duration.
+//! Crash consistency: `vlia train` and `vlia ablate` killed with SIGKILL at random moments
+//! (while generating data, between steps, during a checkpoint write, during evaluation),
+//! then started again (`train --resume` once a checkpoint exists; `ablate` resumes by
+//! itself), end with metrics, weights and evaluations bit-identical to an uninterrupted
+//! run. The number of kills is bounded; their moments are drawn from a seeded generator
+//! over the uninterrupted run's duration.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use rand::{RngExt, SeedableRng};
 
@@ -89,6 +90,35 @@ fn tensors(path: &Path) -> Vec<(String, Vec<u8>)> {
     out
 }
 
+/// Runs `command()` up to `KILLS` times, each killed at a random moment of `duration`
+/// unless it finished first; returns how many kills landed.
+fn kill_repeatedly(command: impl Fn() -> Command, duration: Duration, seed: u64) -> usize {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut killed = 0;
+    for _ in 0..KILLS {
+        let mut child = command().spawn().unwrap();
+        std::thread::sleep(duration.mul_f64(rng.random_range(0.05..0.95)));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap(); // SIGKILL on Unix
+            killed += 1;
+        }
+        if child.wait().unwrap().success() {
+            break;
+        }
+    }
+    killed
+}
+
+/// Asserts two checkpoints hold the same tensors, bit for bit.
+fn same_tensors(a: &Path, b: &Path, killed: usize) {
+    let (a, b) = (tensors(a), tensors(b));
+    assert_eq!(a.len(), b.len());
+    for ((na, da), (nb, db)) in a.iter().zip(&b) {
+        assert_eq!(na, nb);
+        assert!(da == db, "tensor {na} differs after {killed} kills");
+    }
+}
+
 #[test]
 fn a_training_killed_at_random_moments_ends_bit_identical() {
     let root = std::env::temp_dir().join(format!("vlia-crash-{}", std::process::id()));
@@ -110,21 +140,7 @@ fn a_training_killed_at_random_moments_ends_bit_identical() {
     let duration = started.elapsed();
 
     let run = killed_dir.join("crash");
-    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
-    let mut killed = 0;
-    for _ in 0..KILLS {
-        let mut child = train(&killed_config, has_checkpoint(&run)).spawn().unwrap();
-        let wait = duration.mul_f64(rng.random_range(0.05..0.95));
-        std::thread::sleep(wait);
-        if child.try_wait().unwrap().is_none() {
-            child.kill().unwrap(); // SIGKILL on Unix
-            killed += 1;
-        }
-        let status = child.wait().unwrap();
-        if status.success() {
-            break;
-        }
-    }
+    let killed = kill_repeatedly(|| train(&killed_config, has_checkpoint(&run)), duration, 7);
     let out = train(&killed_config, has_checkpoint(&run))
         .output()
         .unwrap();
@@ -140,12 +156,7 @@ fn a_training_killed_at_random_moments_ends_bit_identical() {
         "metrics differ after {killed} kills"
     );
     let last = |run: &Path| run.join("checkpoints/step_0000040.safetensors");
-    let (a, b) = (tensors(&last(&whole_run)), tensors(&last(&run)));
-    assert_eq!(a.len(), b.len());
-    for ((na, da), (nb, db)) in a.iter().zip(&b) {
-        assert_eq!(na, nb);
-        assert!(da == db, "tensor {na} differs after {killed} kills");
-    }
+    same_tensors(&last(&whole_run), &last(&run), killed);
     let leftovers: Vec<_> = std::fs::read_dir(run.join("checkpoints"))
         .unwrap()
         .flatten()
@@ -155,4 +166,179 @@ fn a_training_killed_at_random_moments_ends_bit_identical() {
     assert!(leftovers.is_empty(), "temporaries left: {leftovers:?}");
     let _ = std::fs::remove_dir_all(&root);
     println!("{killed} kills over an uninterrupted run of {duration:?}");
+}
+
+/// A two-variant ablation of a micro model: a shared pre-training, two post-trainings,
+/// two evaluations and the results page.
+fn ablation(out: &Path) -> String {
+    format!(
+        r#"
+[ablation]
+name = "crash"
+default_preset = "quick"
+output_dir = "{}"
+
+[base.run]
+seed = 9
+
+[base.model]
+preset = "tiny"
+horizon = 8
+
+[base.model.size]
+vision_width = 8
+vision_heads = 2
+vision_mlp = 16
+vision_depth = 1
+decoder_width = 16
+decoder_depth = 1
+decoder_heads = 2
+decoder_head_dim = 8
+decoder_mlp = 32
+expert_width = 8
+expert_mlp = 16
+
+[[base.embodiments]]
+name = "human_hands"
+
+[[base.embodiments]]
+name = "aloha"
+
+[base.train]
+batch_size = 2
+warmup_steps = 1
+ema_decay = 0.9
+checkpoint_every = 3
+
+[base.eval]
+trials_id = 1
+trials_ood = 1
+held_out_clips = 1
+counterfactual_scenes = 1
+
+[base.world]
+image_size = 16
+human_on_task_clips = 1
+human_wild_clips = 2
+robot_demos = 1
+
+[presets.quick]
+train.pretrain_steps = 30
+train.steps = 30
+
+[[variants]]
+name = "pre"
+pretrain = true
+
+[[variants]]
+name = "post"
+pretrain = false
+"#,
+        out.display()
+    )
+}
+
+fn ablate(config: &Path) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_vlia"));
+    command
+        .args([
+            "ablate",
+            "--config",
+            config.to_str().unwrap(),
+            "--jobs",
+            "1",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    command
+}
+
+/// A JSON file of the ablation under `out` without its wall-clock fields, with `out`
+/// itself written as `<out>`.
+fn without_timings(path: &Path, out: &Path) -> serde_json::Value {
+    fn strip(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(map) => {
+                for key in ["seconds", "wall_seconds", "finished_utc", "machine"] {
+                    map.remove(key);
+                }
+                map.values_mut().for_each(strip);
+            }
+            serde_json::Value::Array(items) => items.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    let text = std::fs::read_to_string(path)
+        .unwrap()
+        .replace(out.to_str().unwrap(), "<out>");
+    let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
+    strip(&mut value);
+    value
+}
+
+#[test]
+fn an_ablation_killed_at_random_moments_ends_bit_identical() {
+    let root = std::env::temp_dir().join(format!("vlia-crash-ablate-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let (whole_dir, killed_dir) = (root.join("whole"), root.join("killed"));
+    let (whole_config, killed_config) = (root.join("whole.toml"), root.join("killed.toml"));
+    std::fs::write(&whole_config, ablation(&whole_dir)).unwrap();
+    std::fs::write(&killed_config, ablation(&killed_dir)).unwrap();
+
+    let started = Instant::now();
+    let out = ablate(&whole_config).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let duration = started.elapsed();
+
+    let killed = kill_repeatedly(|| ablate(&killed_config), duration, 13);
+    let out = ablate(&killed_config).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(killed > 0, "no kill landed while the ablation ran");
+
+    let (whole, rerun) = (
+        whole_dir.join("crash-quick"),
+        killed_dir.join("crash-quick"),
+    );
+    let mut trainings: Vec<_> = std::fs::read_dir(whole.join("train"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name())
+        .collect();
+    trainings.sort();
+    assert_eq!(trainings.len(), 3, "{trainings:?}");
+    for name in &trainings {
+        let (a, b) = (
+            whole.join("train").join(name),
+            rerun.join("train").join(name),
+        );
+        assert_eq!(
+            metrics(&a),
+            metrics(&b),
+            "{name:?}: metrics differ after {killed} kills"
+        );
+        let last = |run: &Path| run.join("checkpoints/step_0000030.safetensors");
+        same_tensors(&last(&a), &last(&b), killed);
+    }
+    for variant in ["pre", "post"] {
+        let eval = |dir: &Path| {
+            without_timings(&dir.join("variants").join(variant).join("eval.json"), dir)
+        };
+        assert_eq!(eval(&whole), eval(&rerun), "{variant}: evaluation differs");
+    }
+    assert_eq!(
+        without_timings(&whole.join("results.json"), &whole),
+        without_timings(&rerun.join("results.json"), &rerun),
+        "results.json differs after {killed} kills"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+    println!("{killed} ablation kills over an uninterrupted run of {duration:?}");
 }

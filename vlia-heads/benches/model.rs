@@ -1,9 +1,9 @@
 //! Model speed on the CPU (Burn flex): one training step (forward + backward + AdamW) at
 //! batch 8 and 32, and one inference call (CoT + 10 Euler steps) split into prefix,
-//! intention decoding and expert steps, for the `tiny` (32x32 and 64x64 images) and
-//! `small` presets.
+//! intention decoding and expert steps, for the `tiny` (32x32 and 64x64 images), `base`
+//! and `small` presets.
 //!
-//! `cargo bench -p vlia-heads --bench model` (add `-- tiny`, `-- tiny64` or `-- small` to
+//! `cargo bench -p vlia-heads --bench model` (add `-- tiny`, `-- tiny64`, `-- base` or `-- small` to
 //! run one preset).
 
 use std::time::{Duration, Instant};
@@ -35,6 +35,10 @@ fn config(preset: &str) -> VliaConfig {
             vlm.vision.image_size = 64;
             (vlm, FlowExpertConfig::tiny(HORIZON, 2))
         }
+        "base" => (
+            PaliGemmaConfig::base(64),
+            FlowExpertConfig::base(HORIZON, 2),
+        ),
         _ => (
             PaliGemmaConfig::small(64),
             FlowExpertConfig::small(HORIZON, 2),
@@ -85,9 +89,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn main() {
     let only = std::env::args()
         .skip(1)
-        .find(|a| ["tiny", "tiny64", "small"].contains(&a.as_str()));
+        .find(|a| ["tiny", "tiny64", "base", "small"].contains(&a.as_str()));
     println!("VLIA model benchmark, Burn flex CPU backend, median of timed repetitions");
-    for preset in ["tiny", "tiny64", "small"] {
+    for preset in ["tiny", "tiny64", "base", "small"] {
         if only.as_deref().is_some_and(|o| o != preset) {
             continue;
         }

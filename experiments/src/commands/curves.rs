@@ -65,8 +65,16 @@ pub fn run(registry: &Registry, config_path: &Path, device: DeviceChoice) -> Res
             Some(p) => p,
             None => {
                 eprintln!("[{}/{}] evaluating step {step}", i + 1, found.len());
-                let (model, stats) =
-                    load_for_eval(path, &setup, &device).map_err(|e| e.to_string())?;
+                let loaded = load_for_eval(path, &setup, &device);
+                // A training still running in the folder prunes its periodic
+                // checkpoints; one that vanished since the listing is skipped, not fatal.
+                if loaded.is_err() && !path.exists() {
+                    eprintln!(
+                        "  step {step}: removed since listed (a training is pruning this folder); skipped"
+                    );
+                    continue;
+                }
+                let (model, stats) = loaded.map_err(|e| e.to_string())?;
                 let report = evaluate(
                     &setup,
                     &model,

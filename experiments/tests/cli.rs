@@ -55,9 +55,17 @@ fn embodiments_lists_every_builtin() {
 
 #[test]
 fn good_configs_pass() {
-    let out = vlia(&["check-config", "experiments/configs/example.toml"]);
-    assert!(out.status.success(), "{}", text(&out.stderr));
-    assert!(text(&out.stdout).contains(": ok"));
+    let mut configs = vec!["experiments/configs/example.toml".to_string()];
+    for entry in std::fs::read_dir(workspace_root().join("experiments/configs/probes")).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        configs.push(format!("experiments/configs/probes/{name}"));
+    }
+    assert!(configs.len() >= 3, "{configs:?}");
+    for config in &configs {
+        let out = vlia(&["check-config", config]);
+        assert!(out.status.success(), "{config}: {}", text(&out.stderr));
+        assert!(text(&out.stdout).contains(": ok"));
+    }
 }
 
 #[test]

@@ -8,6 +8,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
+/// The `[model.size]` keys of a micro model.
+const MICRO_MODEL_SIZE: &str = include_str!("fixtures/micro_model_size.toml");
+
 /// A micro model and world: training and evaluation take a second or two.
 fn micro_config(out: &Path, name: &str, extra: &str) -> String {
     format!(
@@ -22,17 +25,7 @@ preset = "tiny"
 horizon = 8
 
 [model.size]
-vision_width = 8
-vision_heads = 2
-vision_mlp = 16
-vision_depth = 1
-decoder_width = 16
-decoder_depth = 1
-decoder_heads = 2
-decoder_head_dim = 8
-decoder_mlp = 32
-expert_width = 8
-expert_mlp = 16
+{MICRO_MODEL_SIZE}
 
 [train]
 steps = 4

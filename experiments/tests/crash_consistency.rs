@@ -9,6 +9,9 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The `[model.size]` keys of a micro model.
+const MICRO_MODEL_SIZE: &str = include_str!("fixtures/micro_model_size.toml");
+
 use rand::{RngExt, SeedableRng};
 
 const KILLS: usize = 6;
@@ -186,17 +189,7 @@ preset = "tiny"
 horizon = 8
 
 [base.model.size]
-vision_width = 8
-vision_heads = 2
-vision_mlp = 16
-vision_depth = 1
-decoder_width = 16
-decoder_depth = 1
-decoder_heads = 2
-decoder_head_dim = 8
-decoder_mlp = 32
-expert_width = 8
-expert_mlp = 16
+{MICRO_MODEL_SIZE}
 
 [[base.embodiments]]
 name = "human_hands"

@@ -16,7 +16,8 @@ use experiments::run_setup::RunSetup;
 use vlia_core::{ExperimentConfig, Registry, parse_config};
 
 /// The config whose model the checkpoint target loads into (and that wrote its seeds).
-pub const CHECKPOINT_CONFIG: &str = r#"
+pub const CHECKPOINT_CONFIG: &str = concat!(
+    r#"
 [run]
 name = "fuzz"
 seed = 3
@@ -27,18 +28,9 @@ preset = "tiny"
 horizon = 8
 
 [model.size]
-vision_width = 8
-vision_heads = 2
-vision_mlp = 16
-vision_depth = 1
-decoder_width = 16
-decoder_depth = 1
-decoder_heads = 2
-decoder_head_dim = 8
-decoder_mlp = 32
-expert_width = 8
-expert_mlp = 16
-
+"#,
+    include_str!("../../experiments/tests/fixtures/micro_model_size.toml"),
+    r#"
 [train]
 steps = 2
 batch_size = 2
@@ -51,7 +43,8 @@ image_size = 16
 human_on_task_clips = 1
 human_wild_clips = 1
 robot_demos = 1
-"#;
+"#
+);
 
 fn registry() -> &'static Registry {
     static REGISTRY: OnceLock<Registry> = OnceLock::new();

@@ -4,7 +4,6 @@
 //!
 //! (Here rather than in `tests/`: only this package's tests can run its binary.)
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
@@ -359,16 +358,18 @@ fn hf_logits_with_a_missing_folder_or_bad_inputs() {
         ]),
         &["nowhere"],
     );
-    let mut bad = std::fs::File::create(dir.0.join("inputs.safetensors")).unwrap();
-    bad.write_all(b"\x08\x00\x00\x00\x00\x00\x00\x00{}      ")
-        .unwrap();
+    // A valid safetensors file with no tensors at all.
+    let empty = dir.write(
+        "inputs.safetensors",
+        b"\x08\x00\x00\x00\x00\x00\x00\x00{}      ",
+    );
     refused(
         &vlia(&[
             "hf-logits",
             "--checkpoint",
             s(&fixture),
             "--inputs",
-            s(&dir.0.join("inputs.safetensors")),
+            s(&empty),
             "--out",
             s(&out),
         ]),

@@ -9,12 +9,13 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// The `[model.size]` keys of a micro model.
-const MICRO_MODEL_SIZE: &str = include_str!("fixtures/micro_model_size.toml");
-
+use experiments::training::metrics_log::{self, StepRecord};
 use rand::{RngExt, SeedableRng};
 
 const KILLS: usize = 6;
+
+/// The `[model.size]` keys of a micro model.
+const MICRO_MODEL_SIZE: &str = include_str!("fixtures/micro_model_size.toml");
 
 fn config(out: &Path) -> String {
     format!(
@@ -67,16 +68,12 @@ fn has_checkpoint(run: &Path) -> bool {
     })
 }
 
-/// Metrics lines without the wall-clock throughput.
-fn metrics(run: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(run.join("metrics.jsonl"))
+/// The reproducible part of every metrics line of a run.
+fn metrics(run: &Path) -> Vec<StepRecord> {
+    metrics_log::read(&run.join("metrics.jsonl"))
         .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().remove("samples_per_s");
-            v
-        })
+        .into_iter()
+        .map(StepRecord::reproducible)
         .collect()
 }
 

@@ -11,8 +11,9 @@ use std::sync::OnceLock;
 
 use burn::prelude::Device;
 use experiments::ablation::config::AblationConfig;
-use experiments::evaluation::report::load_for_eval;
+use experiments::evaluation::report::meaning_mismatches;
 use experiments::run_setup::RunSetup;
+use experiments::training::checkpoint;
 use vlia_core::{ExperimentConfig, Registry, parse_config};
 
 /// The config whose model the checkpoint target loads into (and that wrote its seeds).
@@ -96,10 +97,14 @@ pub fn checkpoint(data: &[u8]) {
         RunSetup::new(&config, registry()).expect("the fuzz config sets up")
     });
     let path = write_scratch("checkpoint.safetensors", data);
-    let _ = experiments::training::checkpoint::read_meta(&path);
-    let _ = load_for_eval(&path, setup, &Device::flex());
+    // What `load_for_eval` does (header, the meaning check, every record) with the
+    // records loaded whatever the check says, as `--resume` does: one model build per
+    // input, which is most of this target's time.
+    if let Ok(meta) = checkpoint::read_meta(&path) {
+        let _ = meaning_mismatches(&meta.config, &setup.config);
+    }
     if let Ok(model) = setup.init_model(&Device::flex()) {
-        let _ = experiments::training::checkpoint::load(&path, model);
+        let _ = checkpoint::load(&path, model);
     }
 }
 

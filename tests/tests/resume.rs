@@ -7,6 +7,7 @@ use std::path::Path;
 
 use burn::prelude::Device;
 use experiments::run_setup::{ProgressOutput, RunSetup};
+use experiments::training::metrics_log::{self, StepRecord};
 use experiments::training::{TrainOptions, train};
 use vlia_core::ExperimentConfig;
 use vlia_core::config_load::parse_config;
@@ -57,16 +58,12 @@ fn options(dir: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions 
     }
 }
 
-/// Metrics lines without the wall-clock throughput.
-fn metrics(dir: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("metrics.jsonl"))
+/// The reproducible part of every metrics line of a run folder.
+fn metrics(dir: &Path) -> Vec<StepRecord> {
+    metrics_log::read(&dir.join("metrics.jsonl"))
         .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().remove("samples_per_s");
-            v
-        })
+        .into_iter()
+        .map(StepRecord::reproducible)
         .collect()
 }
 

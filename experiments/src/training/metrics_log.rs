@@ -26,6 +26,17 @@ pub struct StepRecord {
     pub samples_per_s: f64,
 }
 
+impl StepRecord {
+    /// The record without its wall-clock throughput: what an exact rerun or resume
+    /// reproduces bit for bit.
+    pub fn reproducible(self) -> Self {
+        StepRecord {
+            samples_per_s: 0.0,
+            ..self
+        }
+    }
+}
+
 /// Reads every record of a metrics file.
 pub fn read(path: &Path) -> Result<Vec<StepRecord>> {
     let text = std::fs::read_to_string(path).map_err(|e| ExperimentError::file(path, e))?;

@@ -258,6 +258,12 @@ pub struct DataConfig {
     /// (the authors' convention); false = absolute actions.
     #[serde(default = "default_true")]
     pub delta_actions: bool,
+    /// Share of human draws (both phases) taken from *intention frames*: the eyes on the
+    /// named object while the hand still rests, the only frames where the gaze can be
+    /// known from the instruction alone. Absent = every frame equally likely (intention
+    /// frames are then about a fifth of GazeWorld's clips; training prints the figure).
+    #[serde(default)]
+    pub intention_share: Option<f64>,
 }
 
 impl Default for DataConfig {
@@ -269,6 +275,7 @@ impl Default for DataConfig {
             gaze_filter: GazeFilterConfig::default(),
             augment: None,
             delta_actions: true,
+            intention_share: None,
         }
     }
 }
@@ -761,6 +768,9 @@ impl DataConfig {
             problems,
         };
         c.in_range("human_fraction", self.human_fraction, 0.0, 1.0);
+        if let Some(share) = self.intention_share {
+            c.in_range("intention_share", share, 0.0, 1.0);
+        }
         c.positive("fps", self.fps);
         c.positive(
             "gaze_filter.saccade_velocity_deg_s",

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use rand::{Rng, RngExt};
+use rand::Rng;
 use vlia_core::augment::{AugmentConfig, Augmentation};
 use vlia_core::config::RobotIntention;
 use vlia_core::delta_actions::to_delta;
@@ -16,6 +16,7 @@ use vlia_sim::world::{GazeWorld, Source};
 use crate::error::{ExperimentError, Result};
 use crate::run_setup::RunSetup;
 use crate::training::Phase;
+use crate::training::human_frames::HumanFrames;
 
 /// Every (demonstration, frame) of one source.
 fn frames_of(world: &GazeWorld, source: Source) -> Vec<(usize, usize)> {
@@ -37,8 +38,8 @@ pub struct TrainingData {
     normalization: NormMode,
     augment: Option<AugmentConfig>,
     delta_masks: BTreeMap<String, ActionMask>,
-    wild: Vec<(usize, usize)>,
-    on_task: Vec<(usize, usize)>,
+    wild: HumanFrames,
+    on_task: HumanFrames,
     robot_frames: Vec<(usize, usize)>,
     posttrain_mixture: Option<MixtureSampler>,
     /// Condition robot samples on the simulator's oracle intention.
@@ -51,19 +52,21 @@ impl TrainingData {
         let config = &setup.config;
         let human_fraction = config.data.human_fraction;
         let needs_posttrain = config.train.steps > 0;
-        let wild = frames_of(&world, Source::HumanWild);
-        let on_task = frames_of(&world, Source::HumanOnTask);
+        let share = config.data.intention_share;
+        let wild = HumanFrames::new(&world.wild, share, "in-the-wild clips")?;
+        let on_task = HumanFrames::new(&world.on_task, share, "on-task clips")?;
         let robot_frames = frames_of(&world, Source::Robot);
         let posttrain_mixture = if needs_posttrain {
             Some(
                 MixtureSampler::new(&[
-                    (human_fraction, on_task.len()),
+                    // The mixture picks the source; `on_task` draws its own frame.
+                    (human_fraction, on_task.all_len()),
                     (1.0 - human_fraction, robot_frames.len()),
                 ])
                 .map_err(|e| {
                     ExperimentError::Invalid(format!(
                         "post-training mixes {} on-task human and {} robot frames at data.human_fraction = {human_fraction}: {e}",
-                        on_task.len(),
+                        on_task.all_len(),
                         robot_frames.len()
                     ))
                 })?,
@@ -87,6 +90,22 @@ impl TrainingData {
         })
     }
 
+    /// A line for the log: how often human draws land on intention frames.
+    pub fn intention_share_summary(&self, share: Option<f64>) -> String {
+        let natural = format!(
+            "intention frames are {:.1}% of in-the-wild and {:.1}% of on-task human frames",
+            100.0 * self.wild.natural_intention_share(),
+            100.0 * self.on_task.natural_intention_share()
+        );
+        match share {
+            None => format!("{natural}; drawn at that rate (data.intention_share unset)"),
+            Some(s) => format!(
+                "{natural}; drawn at {:.1}% of human samples (data.intention_share)",
+                100.0 * s
+            ),
+        }
+    }
+
     /// One batch of `phase`, every draw from `rng`.
     pub fn batch<R: Rng>(&mut self, phase: Phase, size: usize, rng: &mut R) -> Result<Batch> {
         let mut samples = Vec::with_capacity(size);
@@ -99,17 +118,14 @@ impl TrainingData {
                             "pre-training needs in-the-wild human clips: set world.human_wild_clips above 0".into(),
                         ));
                     }
-                    (
-                        Source::HumanWild,
-                        self.wild[rng.random_range(0..self.wild.len())],
-                    )
+                    (Source::HumanWild, self.wild.draw(rng))
                 }
                 Phase::Posttrain => {
                     let mixture = self.posttrain_mixture.as_ref().ok_or_else(|| {
                         ExperimentError::Invalid("this run has no post-training data".into())
                     })?;
                     match mixture.draw(rng) {
-                        (0, i) => (Source::HumanOnTask, self.on_task[i]),
+                        (0, _) => (Source::HumanOnTask, self.on_task.draw(rng)),
                         (_, i) => (Source::Robot, self.robot_frames[i]),
                     }
                 }

@@ -3,6 +3,7 @@
 pub mod batches;
 pub mod checkpoint;
 pub mod ema;
+pub mod human_frames;
 pub mod metrics_log;
 pub mod phase;
 pub mod prefetch;

@@ -206,6 +206,9 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     vlia_core::io::atomic_write(&options.out_dir.join("config.toml"), config_text.as_bytes())?;
     stats.save(&options.out_dir.join("norm_stats.json"))?;
     let data = TrainingData::new(setup, world, stats.clone())?;
+    options
+        .progress
+        .say(&data.intention_share_summary(config.data.intention_share));
     let metrics_path = options.out_dir.join("metrics.jsonl");
     let mut log = MetricsLog::open(&metrics_path, start.step)?;
 

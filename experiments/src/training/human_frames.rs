@@ -1,0 +1,151 @@
+//! The frames of one human source and how a training draw picks one: uniformly, or with
+//! a fixed share from the *intention frames* (`data.intention_share`).
+
+use rand::{Rng, RngExt};
+use vlia_core::mixture::MixtureSampler;
+use vlia_sim::human_demo::ClipPhase;
+use vlia_sim::world::PreparedClip;
+
+use crate::error::{ExperimentError, Result};
+
+/// A (clip index, frame) pair.
+pub type Frame = (usize, usize);
+
+/// Every frame of a human source, with its intention frames set apart when a share is
+/// asked for.
+#[derive(Debug)]
+pub struct HumanFrames {
+    /// Every frame in clip order; uniform draws index it.
+    all: Vec<Frame>,
+    intention_frames: usize,
+    by_share: Option<ShareDraw>,
+}
+
+#[derive(Debug)]
+struct ShareDraw {
+    intention: Vec<Frame>,
+    rest: Vec<Frame>,
+    sampler: MixtureSampler,
+}
+
+impl HumanFrames {
+    /// The frames of `clips`; `what` names the source in messages.
+    pub fn new(clips: &[PreparedClip], intention_share: Option<f64>, what: &str) -> Result<Self> {
+        let mut all = Vec::new();
+        let (mut intention, mut rest) = (Vec::new(), Vec::new());
+        for (index, c) in clips.iter().enumerate() {
+            for t in 0..c.clip.frames.len() {
+                all.push((index, t));
+                if c.clip.phase(t) == ClipPhase::Intention {
+                    intention.push((index, t));
+                } else {
+                    rest.push((index, t));
+                }
+            }
+        }
+        let intention_frames = intention.len();
+        let by_share = match intention_share {
+            None => None,
+            Some(share) => {
+                let sampler =
+                    MixtureSampler::new(&[(share, intention.len()), (1.0 - share, rest.len())])
+                        .map_err(|e| {
+                            ExperimentError::Invalid(format!(
+                                "data.intention_share = {share} over the {what}: {} intention and {} other frames: {e}",
+                                intention.len(),
+                                rest.len()
+                            ))
+                        })?;
+                Some(ShareDraw {
+                    intention,
+                    rest,
+                    sampler,
+                })
+            }
+        };
+        Ok(HumanFrames {
+            all,
+            intention_frames,
+            by_share,
+        })
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.all.is_empty()
+    }
+
+    /// Number of frames.
+    pub fn all_len(&self) -> usize {
+        self.all.len()
+    }
+
+    /// The intention frames' share of all frames (what uniform draws give).
+    pub fn natural_intention_share(&self) -> f64 {
+        self.intention_frames as f64 / self.all.len().max(1) as f64
+    }
+
+    /// One frame; `self` must not be empty.
+    pub fn draw<R: Rng>(&self, rng: &mut R) -> Frame {
+        match &self.by_share {
+            None => self.all[rng.random_range(0..self.all.len())],
+            Some(s) => match s.sampler.draw(rng) {
+                (0, i) => s.intention[i],
+                (_, i) => s.rest[i],
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand::rngs::StdRng;
+    use vlia_core::config::WorldConfig;
+    use vlia_sim::world::GazeWorld;
+
+    fn clips() -> Vec<PreparedClip> {
+        let config = WorldConfig {
+            human_wild_clips: 6,
+            human_on_task_clips: 0,
+            robot_demos: 0,
+            ..WorldConfig::default()
+        };
+        GazeWorld::generate(&config, |_, _| {}).unwrap().wild
+    }
+
+    fn intention_share_of_draws(frames: &HumanFrames, clips: &[PreparedClip]) -> f64 {
+        let mut rng = StdRng::seed_from_u64(3);
+        let n = 20_000;
+        let hits = (0..n)
+            .filter(|_| {
+                let (i, t) = frames.draw(&mut rng);
+                clips[i].clip.phase(t) == ClipPhase::Intention
+            })
+            .count();
+        hits as f64 / n as f64
+    }
+
+    #[test]
+    fn a_share_sets_how_often_intention_frames_are_drawn() {
+        let clips = clips();
+        let uniform = HumanFrames::new(&clips, None, "wild clips").unwrap();
+        let natural = uniform.natural_intention_share();
+        assert!(natural > 0.05 && natural < 0.5, "natural share {natural}");
+        // Uniform draws follow the natural share, a share overrides it (binomial sd at
+        // 20,000 draws is < 0.004).
+        assert!((intention_share_of_draws(&uniform, &clips) - natural).abs() < 0.015);
+        for share in [0.0, 0.5, 1.0] {
+            let shared = HumanFrames::new(&clips, Some(share), "wild clips").unwrap();
+            let got = intention_share_of_draws(&shared, &clips);
+            assert!((got - share).abs() < 0.015, "share {share}: drew {got}");
+        }
+    }
+
+    #[test]
+    fn a_share_without_intention_frames_is_refused_by_name() {
+        let err = HumanFrames::new(&[], Some(0.5), "wild clips").unwrap_err();
+        let text = err.to_string();
+        assert!(text.contains("data.intention_share = 0.5") && text.contains("wild clips"));
+    }
+}

@@ -7,6 +7,7 @@ pub mod error;
 pub mod evaluation;
 pub mod figures;
 pub mod run_setup;
+pub mod serve;
 pub mod training;
 
 pub use error::{ExperimentError, Result};

@@ -112,6 +112,31 @@ enum Command {
         #[arg(long)]
         jobs: Option<usize>,
     },
+    /// Serve a checkpoint over openpi's websocket protocol (openpi-client's
+    /// `WebsocketClientPolicy` connects unchanged); a request's `gaze` steers the intention.
+    Serve {
+        /// A checkpoint written by `vlia train`; its config and statistics are used.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Use this experiment TOML instead of the checkpoint's own (its meaning must match).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value = "127.0.0.1")]
+        host: String,
+        #[arg(long, default_value_t = 8000)]
+        port: u16,
+        /// Key of the head camera under the request's `images`.
+        #[arg(long, default_value = "cam_high")]
+        image_key: String,
+        /// Override the config's chain-of-thought setting.
+        #[arg(long)]
+        cot: Option<bool>,
+        /// Seed of the flow's initial noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value = "flex")]
+        device: vlia_core::DeviceChoice,
+    },
     /// Generate the GazeWorld demonstrations of a config's `[world]` section.
     Gen {
         /// Experiment TOML file.
@@ -155,6 +180,27 @@ fn main() -> ExitCode {
             device,
         } => commands::eval::run(&registry, &checkpoint, &config, cot, device),
         Command::Curves { config, device } => commands::curves::run(&registry, &config, device),
+        Command::Serve {
+            checkpoint,
+            config,
+            host,
+            port,
+            image_key,
+            cot,
+            seed,
+            device,
+        } => commands::serve::run(
+            &registry,
+            &checkpoint,
+            config.as_deref(),
+            &format!("{host}:{port}"),
+            &experiments::serve::ServeOptions {
+                image_key,
+                cot,
+                seed,
+            },
+            device,
+        ),
         Command::Ablate {
             config,
             preset,

@@ -14,6 +14,14 @@ use crate::model_inputs::InputBuilder;
 use crate::vlia::{IntentionChoice, Vlia, VliaInputs, VliaSettings, normal_tensor};
 use vlia_core::config::IntentionDecode;
 
+/// One answer of [`VliaPolicy::act`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolicyAnswer {
+    pub output: PolicyOutput,
+    /// The intention tokens the expert acted on (given or predicted).
+    pub intention_tokens: Vec<u32>,
+}
+
 /// The policy.
 #[derive(Debug)]
 pub struct VliaPolicy {
@@ -62,7 +70,9 @@ impl VliaPolicy {
         }
     }
 
-    fn run(&mut self, observation: &Observation) -> crate::error::Result<PolicyOutput> {
+    /// One inference with the intention tokens the expert acted on (empty when CoT is
+    /// off or the head has none): what a server reports next to the gaze point.
+    pub fn act(&mut self, observation: &Observation) -> crate::error::Result<PolicyAnswer> {
         let index = self.builder.embodiment_index(&observation.embodiment)?;
         let body = self.builder.embodiments[index].clone();
         let stats = self.stats.get(&observation.embodiment)?;
@@ -142,7 +152,10 @@ impl VliaPolicy {
             })
             .collect();
         let actions = self.native_chunk(chunk, observation)?;
-        Ok(PolicyOutput { gaze, actions })
+        Ok(PolicyAnswer {
+            output: PolicyOutput { gaze, actions },
+            intention_tokens: out.intention.into_iter().next().unwrap_or_default(),
+        })
     }
 
     /// The model's output chunk (normalised, unified, deltas where the run learns them)
@@ -169,7 +182,8 @@ impl VliaPolicy {
 
 impl Policy for VliaPolicy {
     fn infer(&mut self, observation: &Observation) -> Result<PolicyOutput, PolicyError> {
-        self.run(observation)
+        self.act(observation)
+            .map(|answer| answer.output)
             .map_err(|e| Box::new(e) as PolicyError)
     }
 }

@@ -8,6 +8,7 @@ pub mod eval;
 pub mod eval_scripted;
 pub mod gen_data;
 pub mod hf_logits;
+pub mod serve;
 pub mod train;
 
 use std::path::Path;

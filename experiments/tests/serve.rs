@@ -1,0 +1,454 @@
+//! `vlia serve`: openpi's websocket protocol, tested with a Rust websocket client (every
+//! rule of the protocol and each bad-input class) and with PyPI's real `openpi-client`
+//! against the `vlia serve` binary.
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use experiments::serve::numpy_msgpack::{NdArray, decode, encode, get};
+use experiments::serve::server::{RunningServer, start};
+use experiments::serve::{ServeOptions, open};
+use rmpv::Value;
+use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+use tokio_tungstenite::tungstenite::{Message, connect};
+
+const MICRO_MODEL_SIZE: &str = include_str!("fixtures/micro_model_size.toml");
+const HORIZON: usize = 8;
+const ALOHA_STATE: usize = 14;
+
+/// A micro checkpoint trained by the binary, once per test process.
+fn checkpoint() -> &'static Path {
+    static CHECKPOINT: OnceLock<PathBuf> = OnceLock::new();
+    CHECKPOINT.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("vlia-serve-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let config = dir.join("serve.toml");
+        std::fs::write(
+            &config,
+            format!(
+                r#"
+[run]
+name = "serve"
+output_dir = "{}"
+[model]
+preset = "tiny"
+horizon = {HORIZON}
+[model.size]
+{MICRO_MODEL_SIZE}
+[train]
+pretrain_steps = 4
+steps = 4
+batch_size = 4
+warmup_steps = 1
+checkpoint_every = 4
+[world]
+image_size = 32
+human_on_task_clips = 2
+human_wild_clips = 2
+robot_demos = 2
+"#,
+                dir.display()
+            ),
+        )
+        .unwrap();
+        let status = Command::new(env!("CARGO_BIN_EXE_vlia"))
+            .args(["train", "--config", config.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .unwrap();
+        assert!(
+            status.success(),
+            "training the serve test's checkpoint failed"
+        );
+        dir.join("serve/checkpoints/step_0000008.safetensors")
+    })
+}
+
+fn server() -> RunningServer {
+    let registry = vlia_embodiments::builtin_registry();
+    let device = burn::prelude::Device::flex();
+    let (policy, spec, info) = open(
+        &registry,
+        checkpoint(),
+        None,
+        &device,
+        &ServeOptions::default(),
+    )
+    .unwrap();
+    start(policy, spec, info, "127.0.0.1:0").unwrap()
+}
+
+type Socket = tokio_tungstenite::tungstenite::WebSocket<
+    tokio_tungstenite::tungstenite::stream::MaybeTlsStream<TcpStream>,
+>;
+
+/// Connects and returns the socket with the metadata frame.
+fn client(server: &RunningServer) -> (Socket, Value) {
+    let (mut ws, _) = connect(format!("ws://{}", server.addr)).unwrap();
+    let metadata = match ws.read().unwrap() {
+        Message::Binary(b) => decode(&b).unwrap(),
+        other => panic!("expected the metadata frame, got {other:?}"),
+    };
+    (ws, metadata)
+}
+
+fn map(entries: Vec<(&str, Value)>) -> Value {
+    Value::Map(
+        entries
+            .into_iter()
+            .map(|(k, v)| (Value::from(k), v))
+            .collect(),
+    )
+}
+
+/// An ALOHA observation as openpi's ALOHA clients send it: CHW uint8 cameras.
+fn aloha_observation(width: usize, height: usize) -> Vec<(&'static str, Value)> {
+    let image: Vec<u8> = (0..3 * width * height)
+        .map(|i| (i * 7 % 251) as u8)
+        .collect();
+    let camera = |data: Vec<u8>| NdArray::from_u8(vec![3, height, width], data).to_value();
+    vec![
+        (
+            "images",
+            map(vec![
+                ("cam_high", camera(image.clone())),
+                ("cam_left_wrist", camera(image)),
+            ]),
+        ),
+        (
+            "state",
+            NdArray::from_f32(vec![ALOHA_STATE], &[0.1; ALOHA_STATE]).to_value(),
+        ),
+        ("prompt", Value::from("put the red cube on the plate")),
+    ]
+}
+
+fn ask(ws: &mut Socket, request: &Value) -> Value {
+    ws.send(Message::Binary(encode(request).into())).unwrap();
+    match ws.read().unwrap() {
+        Message::Binary(b) => decode(&b).unwrap(),
+        other => panic!("expected a reply, got {other:?}"),
+    }
+}
+
+fn field<'a>(value: &'a Value, name: &str) -> &'a Value {
+    match value {
+        Value::Map(m) => get(m, name).unwrap_or_else(|| panic!("no `{name}` in {value}")),
+        _ => panic!("{value} is not a map"),
+    }
+}
+
+fn array(value: &Value) -> NdArray {
+    NdArray::from_value(value).unwrap().unwrap()
+}
+
+#[test]
+fn metadata_then_native_actions_and_gaze_in_the_requests_pixels() {
+    let server = server();
+    let (mut ws, metadata) = client(&server);
+    assert_eq!(
+        field(&metadata, "action_horizon").as_u64(),
+        Some(HORIZON as u64)
+    );
+    assert_eq!(
+        field(&metadata, "default_embodiment").as_str(),
+        Some("aloha")
+    );
+    assert_eq!(field(&metadata, "cot").as_bool(), Some(true));
+    assert_eq!(field(&metadata, "intention_tokens").as_u64(), Some(2));
+    let Value::Array(embodiments) = field(&metadata, "embodiments") else {
+        panic!("embodiments");
+    };
+    assert!(
+        embodiments
+            .iter()
+            .any(|e| field(e, "name").as_str() == Some("aloha")
+                && field(e, "action_dim").as_u64() == Some(14))
+    );
+
+    // 128x96 is letterboxed into the model's 32x32 (scaled to 32x24, 4 px bars).
+    let reply = ask(&mut ws, &map(aloha_observation(128, 96)));
+    let actions = array(field(&reply, "actions"));
+    assert_eq!(actions.dtype, "<f4");
+    assert_eq!(actions.shape, vec![HORIZON, 14]);
+    assert!(actions.to_f32().unwrap().iter().all(|v| v.is_finite()));
+    let gaze = field(&reply, "gaze");
+    let point = array(field(gaze, "point")).to_f32().unwrap();
+    assert!(
+        (-1.0..=129.0).contains(&point[0]) && (-17.0..=113.0).contains(&point[1]),
+        "{point:?} should be in (or within the bars around) the 128x96 image"
+    );
+    assert_eq!(array(field(gaze, "tokens")).shape, vec![2]);
+    assert_eq!(field(gaze, "given").as_bool(), Some(false));
+    let timing = field(&reply, "server_timing");
+    assert!(field(timing, "infer_ms").as_f64().unwrap() > 0.0);
+
+    // A second request reports the first one's total time, as openpi's server does.
+    let second = ask(&mut ws, &map(aloha_observation(32, 32)));
+    assert!(
+        field(field(&second, "server_timing"), "prev_total_ms")
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+}
+
+#[test]
+fn a_steering_gaze_is_acted_on_and_echoed_in_the_requests_pixels() {
+    let server = server();
+    let (mut ws, _) = client(&server);
+    for target in [[20.0f32, 30.0], [100.0, 70.0]] {
+        let mut request = aloha_observation(128, 96);
+        request.push(("gaze", NdArray::from_f32(vec![2], &target).to_value()));
+        let reply = ask(&mut ws, &map(request));
+        let gaze = field(&reply, "gaze");
+        assert_eq!(field(gaze, "given").as_bool(), Some(true));
+        let point = array(field(gaze, "point")).to_f32().unwrap();
+        // The reply is the centre of the bin the given point fell in (32 bins over 32
+        // model pixels = 4 request pixels per bin here).
+        assert!(
+            (point[0] - target[0]).abs() <= 2.0 && (point[1] - target[1]).abs() <= 2.0,
+            "asked for {target:?}, acted on {point:?}"
+        );
+    }
+}
+
+/// The text frame and close code a bad request gets.
+fn refusal(server: &RunningServer, frame: Message) -> (String, CloseCode) {
+    let (mut ws, _) = client(server);
+    ws.send(frame).unwrap();
+    let text = match ws.read().unwrap() {
+        Message::Text(t) => t.to_string(),
+        other => panic!("expected an error text frame, got {other:?}"),
+    };
+    let code = loop {
+        match ws.read() {
+            Ok(Message::Close(Some(close))) => break close.code,
+            Ok(_) => continue,
+            Err(e) => panic!("expected a close frame, got {e}"),
+        }
+    };
+    (text, code)
+}
+
+#[test]
+fn bad_requests_are_refused_with_1011_and_the_reason_while_others_are_served() {
+    let server = server();
+    let without = |key: &str| {
+        let mut r = aloha_observation(32, 32);
+        r.retain(|(k, _)| *k != key);
+        Message::Binary(encode(&map(r)).into())
+    };
+    let with = |key: &'static str, value: Value| {
+        let mut r = aloha_observation(32, 32);
+        r.retain(|(k, _)| *k != key);
+        r.push((key, value));
+        Message::Binary(encode(&map(r)).into())
+    };
+    let mut nan_state = [0.0f32; ALOHA_STATE];
+    nan_state[3] = f32::NAN;
+    let float_image = map(vec![(
+        "cam_high",
+        NdArray::from_f32(vec![3, 32, 32], &[0.5; 3 * 32 * 32]).to_value(),
+    )]);
+    let cases = [
+        (without("state"), "missing key `state`"),
+        (without("prompt"), "missing key `prompt`"),
+        (without("images"), "missing key `images`"),
+        (
+            with("images", map(vec![("cam_low", Value::Nil)])),
+            "missing image `images/cam_high`",
+        ),
+        (with("images", float_image), "expected uint8"),
+        (
+            with("state", NdArray::from_f32(vec![7], &[0.0; 7]).to_value()),
+            "takes [14]",
+        ),
+        (
+            with(
+                "state",
+                NdArray::from_f32(vec![ALOHA_STATE], &nan_state).to_value(),
+            ),
+            "`state[3]` is NaN",
+        ),
+        (
+            with("embodiment", Value::from("g2")),
+            "unknown embodiment `g2`",
+        ),
+        (
+            with("gaze", NdArray::from_f32(vec![2], &[40.0, 5.0]).to_value()),
+            "not a pixel of the 32x32 image",
+        ),
+        (
+            Message::Binary(b"\x85\xa5state".to_vec().into()),
+            "not valid msgpack",
+        ),
+        (Message::Text("{}".into()), "binary msgpack frames"),
+    ];
+    for (frame, expected) in cases {
+        let (text, code) = refusal(&server, frame);
+        assert!(text.contains(expected), "expected `{expected}` in: {text}");
+        assert_eq!(code, CloseCode::Error, "{text}");
+    }
+    // Still serving.
+    let (mut ws, _) = client(&server);
+    let reply = ask(&mut ws, &map(aloha_observation(32, 32)));
+    assert_eq!(array(field(&reply, "actions")).shape, vec![HORIZON, 14]);
+}
+
+#[test]
+fn concurrent_clients_each_get_their_own_answer_and_a_vanished_client_harms_none() {
+    let server = server();
+    // A client that sends a request and disconnects before the answer.
+    {
+        let (mut ws, _) = client(&server);
+        ws.send(Message::Binary(
+            encode(&map(aloha_observation(32, 32))).into(),
+        ))
+        .unwrap();
+    }
+    std::thread::scope(|scope| {
+        for i in 0..8 {
+            let server = &server;
+            scope.spawn(move || {
+                let (mut ws, _) = client(server);
+                for round in 0..3 {
+                    // Each client steers to its own pixel and must get that one back.
+                    let target = [2.0 + 3.5 * i as f32, 30.0 - 4.0 * round as f32];
+                    let mut request = aloha_observation(32, 32);
+                    request.push(("gaze", NdArray::from_f32(vec![2], &target).to_value()));
+                    let reply = ask(&mut ws, &map(request));
+                    let point = array(field(field(&reply, "gaze"), "point"))
+                        .to_f32()
+                        .unwrap();
+                    assert!(
+                        (point[0] - target[0]).abs() <= 0.5 && (point[1] - target[1]).abs() <= 0.5,
+                        "client {i} round {round}: asked {target:?}, got {point:?}"
+                    );
+                    assert_eq!(array(field(&reply, "actions")).shape, vec![HORIZON, 14]);
+                }
+            });
+        }
+    });
+}
+
+#[test]
+fn healthz_answers_ok_over_plain_http() {
+    let server = server();
+    let mut stream = TcpStream::connect(server.addr).unwrap();
+    stream
+        .write_all(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n")
+        .unwrap();
+    let mut response = String::new();
+    stream.read_to_string(&mut response).unwrap();
+    assert!(response.starts_with("HTTP/1.1 200 OK"), "{response}");
+    assert!(response.ends_with("\r\n\r\nOK\n"), "{response}");
+}
+
+/// The venv with PyPI's openpi-client, made on first use (outside the repo).
+fn openpi_client_python() -> PathBuf {
+    let venv = std::env::var_os("VLIA_OPENPI_CLIENT_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(std::env::var_os("HOME").expect("HOME"))
+                .join(".cache/vlia-venvs/openpi-client")
+        });
+    let python = venv.join("bin/python");
+    let ready = |python: &Path| {
+        Command::new(python)
+            .args(["-c", "import openpi_client.websocket_client_policy"])
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    if !ready(&python) {
+        let made = Command::new("python3")
+            .args(["-m", "venv", venv.to_str().unwrap()])
+            .status()
+            .expect("python3 is needed for the openpi-client test");
+        assert!(made.success(), "python3 -m venv {} failed", venv.display());
+        let installed = Command::new(&python)
+            // openpi-client 0.1.2 imports typing_extensions without declaring it.
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "openpi-client==0.1.2",
+                "typing_extensions",
+            ])
+            .status()
+            .unwrap();
+        assert!(
+            installed.success(),
+            "pip install openpi-client into {} failed (PyPI must be reachable)",
+            venv.display()
+        );
+    }
+    python
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+struct Served(Child);
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn the_real_openpi_client_drives_vlia_serve() {
+    let python = openpi_client_python();
+    let port = free_port();
+    let served = Served(
+        Command::new(env!("CARGO_BIN_EXE_vlia"))
+            .args([
+                "serve",
+                "--checkpoint",
+                checkpoint().to_str().unwrap(),
+                "--port",
+                &port.to_string(),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            Instant::now() < deadline,
+            "vlia serve did not listen within 60 s"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/openpi_client_check.py");
+    let out = Command::new(python)
+        .arg(script)
+        .arg(port.to_string())
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "openpi-client check failed:\n{text}");
+    assert!(text.contains("openpi-client check passed"), "{text}");
+    drop(served);
+}

@@ -11,7 +11,9 @@ pub mod server;
 use std::path::Path;
 
 use burn::prelude::Device;
+use vlia_core::normalization::DatasetStats;
 use vlia_core::{ImageSize, Registry};
+use vlia_heads::vlia::Vlia;
 
 use crate::error::{ExperimentError, Result};
 use crate::evaluation::closed_loop;
@@ -59,8 +61,29 @@ pub fn open(
     };
     let setup = RunSetup::new(&config, registry)?;
     let (model, stats) = load_for_eval(checkpoint_path, &setup, device)?;
+    serving(
+        &setup,
+        &model,
+        &stats,
+        device,
+        options,
+        &checkpoint_path.display().to_string(),
+    )
+}
+
+/// The policy, spec and metadata that serve `model` of `setup`'s run (`label` names it in
+/// the metadata).
+pub fn serving(
+    setup: &RunSetup,
+    model: &Vlia,
+    stats: &DatasetStats,
+    device: &Device,
+    options: &ServeOptions,
+    label: &str,
+) -> Result<(vlia_heads::policy::VliaPolicy, ServeSpec, ServeInfo)> {
+    let config = &setup.config;
     let cot = options.cot.unwrap_or(config.model.cot);
-    let policy = closed_loop::policy(&setup, &model, &stats, cot, device, options.seed);
+    let policy = closed_loop::policy(setup, model, stats, cot, device, options.seed);
     let size = config.world.image_size;
     let spec = ServeSpec {
         image_size: ImageSize::new(size, size)?,
@@ -85,7 +108,7 @@ pub fn open(
         } else {
             0
         },
-        checkpoint: checkpoint_path.display().to_string(),
+        checkpoint: label.to_string(),
     };
     Ok((policy, spec, info))
 }

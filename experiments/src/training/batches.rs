@@ -91,13 +91,23 @@ impl TrainingData {
     }
 
     /// A line for the log: how often human draws land on intention frames.
-    pub fn intention_share_summary(&self, share: Option<f64>) -> String {
+    pub fn intention_share_summary(&self, intention_share: Option<f64>) -> String {
+        let share = |frames: &HumanFrames, what: &str| {
+            if frames.is_empty() {
+                format!("no {what} frames")
+            } else {
+                format!(
+                    "{:.1}% of {what} frames",
+                    100.0 * frames.natural_intention_share()
+                )
+            }
+        };
         let natural = format!(
-            "intention frames are {:.1}% of in-the-wild and {:.1}% of on-task human frames",
-            100.0 * self.wild.natural_intention_share(),
-            100.0 * self.on_task.natural_intention_share()
+            "intention frames are {} and {}",
+            share(&self.wild, "in-the-wild"),
+            share(&self.on_task, "on-task human")
         );
-        match share {
+        match intention_share {
             None => format!("{natural}; drawn at that rate (data.intention_share unset)"),
             Some(s) => format!(
                 "{natural}; drawn at {:.1}% of human samples (data.intention_share)",

@@ -3,7 +3,7 @@
 //! does not depend on them). Prints p50/p99 per request and throughput; the difference
 //! between the two p50s at one client is the protocol's overhead.
 //!
-//!   cargo bench -p experiments --bench serve [-- tiny|small]
+//!   cargo bench -p experiments --bench serve_latency [-- tiny|small]
 
 use std::time::{Duration, Instant};
 

@@ -131,7 +131,8 @@ enum Command {
         /// Override the config's chain-of-thought setting.
         #[arg(long)]
         cot: Option<bool>,
-        /// Seed of the flow's initial noise.
+        /// Seed of the flow's initial noise, restarted for every request (the same
+        /// observation always gets the same answer).
         #[arg(long, default_value_t = 0)]
         seed: u64,
         #[arg(long, default_value = "flex")]

@@ -44,6 +44,8 @@ def main():
     predicted = reply["gaze"]["point"]
     assert predicted.shape == (2,) and not reply["gaze"]["given"]
 
+    # The noise restarts for every request: the same observation, the same answer.
+    assert np.array_equal(client.infer(obs)["actions"], actions)
     # Steering: the given pixel (of the 224x224 request image) is what the expert acts on.
     answers = []
     for target in ([30.0, 40.0], [190.0, 180.0]):

@@ -203,6 +203,15 @@ fn metadata_then_native_actions_and_gaze_in_the_requests_pixels() {
 fn a_steering_gaze_is_acted_on_and_echoed_in_the_requests_pixels() {
     let server = server();
     let (mut ws, _) = client(&server);
+    // The noise restarts for every request: the same observation, the same answer; so a
+    // different answer under steering comes from the intention alone.
+    let plain = map(aloha_observation(128, 96));
+    let actions = |reply: &Value| array(field(reply, "actions")).to_f32().unwrap();
+    assert_eq!(
+        actions(&ask(&mut ws, &plain)),
+        actions(&ask(&mut ws, &plain))
+    );
+    let mut answers = Vec::new();
     for target in [[20.0f32, 30.0], [100.0, 70.0]] {
         let mut request = aloha_observation(128, 96);
         request.push(("gaze", NdArray::from_f32(vec![2], &target).to_value()));
@@ -216,7 +225,12 @@ fn a_steering_gaze_is_acted_on_and_echoed_in_the_requests_pixels() {
             (point[0] - target[0]).abs() <= 2.0 && (point[1] - target[1]).abs() <= 2.0,
             "asked for {target:?}, acted on {point:?}"
         );
+        answers.push(actions(&reply));
     }
+    assert_ne!(
+        answers[0], answers[1],
+        "the expert's chunk ignored the steering"
+    );
 }
 
 /// The text frame and close code a bad request gets.

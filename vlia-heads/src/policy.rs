@@ -70,6 +70,12 @@ impl VliaPolicy {
         }
     }
 
+    /// Restarts the noise (and intention sampling) generator from `seed`: a server that
+    /// reseeds before each request answers the same observation with the same chunk.
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = StdRng::seed_from_u64(seed);
+    }
+
     /// One inference with the intention tokens the expert acted on (empty when CoT is
     /// off or the head has none): what a server reports next to the gaze point.
     pub fn act(&mut self, observation: &Observation) -> crate::error::Result<PolicyAnswer> {

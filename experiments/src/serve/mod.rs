@@ -30,7 +30,7 @@ pub struct ServeOptions {
     pub image_key: String,
     /// Override the run's chain-of-thought setting.
     pub cot: Option<bool>,
-    /// Seed of the flow's noise.
+    /// Seed of the flow's noise, the same for every request.
     pub seed: u64,
 }
 
@@ -109,6 +109,7 @@ pub fn serving(
             0
         },
         checkpoint: label.to_string(),
+        seed: options.seed,
     };
     Ok((policy, spec, info))
 }

@@ -32,6 +32,8 @@ pub struct ServeInfo {
     /// Intention tokens per answer (0 = the model predicts none).
     pub intention_tokens: usize,
     pub checkpoint: String,
+    /// Seed of the flow noise, restarted for every request.
+    pub seed: u64,
 }
 
 struct Job {
@@ -88,9 +90,10 @@ pub fn start(
         .local_addr()
         .map_err(|e| ExperimentError::Invalid(format!("{addr}: {e}")))?;
     let (jobs, queue) = mpsc::channel::<Job>(64);
+    let seed = info.seed;
     std::thread::Builder::new()
         .name("vlia-infer".into())
-        .spawn(move || infer_loop(policy, queue))
+        .spawn(move || infer_loop(policy, seed, queue))
         .map_err(|e| ExperimentError::Invalid(format!("inference thread: {e}")))?;
     let shared = Arc::new(Shared {
         metadata: encode(&metadata(&spec, &info)),
@@ -129,9 +132,26 @@ pub fn start(
     })
 }
 
-fn infer_loop(mut policy: VliaPolicy, mut queue: mpsc::Receiver<Job>) {
+fn infer_loop(mut policy: VliaPolicy, seed: u64, mut queue: mpsc::Receiver<Job>) {
     while let Some(job) = queue.blocking_recv() {
-        let answer = policy.act(&job.observation).map_err(|e| e.to_string());
+        // The same flow noise for every request: an observation gets the same answer
+        // whenever and from whichever client it comes.
+        policy.reseed(seed);
+        // A panic inside the model answers that request with an error instead of taking
+        // the server down (the policy holds no state a panic could leave half-written
+        // besides its noise generator).
+        let answer = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            policy.act(&job.observation)
+        }))
+        .map_err(|panic| {
+            let what = panic
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| panic.downcast_ref::<&str>().copied())
+                .unwrap_or("no message");
+            format!("inference panicked: {what}")
+        })
+        .and_then(|answer| answer.map_err(|e| e.to_string()));
         // The client may have gone; its answer is then dropped.
         let _ = job.reply.send(answer);
     }

@@ -2,7 +2,6 @@
 //! embodiment GazeWorld drives, the input builder, the model sizes and settings, and the
 //! generated world with its normalisation statistics.
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use burn::module::{Module, ModuleVisitor, Param};
@@ -10,8 +9,8 @@ use burn::prelude::*;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use vlia_backbones::tokenizer::WordTokenizer;
 use vlia_core::config::{ExperimentConfig, IntentionEmbedding};
-use vlia_core::delta_actions::to_delta;
 use vlia_core::normalization::DatasetStats;
+use vlia_core::sample_transform::{DeltaMasks, SampleTransform, apply_deltas};
 use vlia_core::{ActionMask, Embodiment, Registry};
 use vlia_heads::model_config::{vlia_config, vlia_settings};
 use vlia_heads::model_inputs::InputBuilder;
@@ -130,17 +129,18 @@ impl RunSetup {
             self.config.model.horizon,
             4,
             true,
-            &|sample| {
-                if let Some(mask) = masks.get(&sample.embodiment) {
-                    to_delta(sample, mask);
-                }
-            },
+            &|sample| apply_deltas(&masks, sample),
         )?)
+    }
+
+    /// The run's sample transform with `stats`.
+    pub fn transform(&self, stats: DatasetStats) -> SampleTransform {
+        SampleTransform::new(self.config.data.normalization, stats, self.delta_masks())
     }
 
     /// Each embodiment's delta-action dimensions (all empty when `data.delta_actions` is
     /// off), by name.
-    pub fn delta_masks(&self) -> BTreeMap<String, ActionMask> {
+    pub fn delta_masks(&self) -> DeltaMasks {
         self.builder
             .embodiments
             .iter()

@@ -8,7 +8,6 @@ use experiments::evaluation::closed_loop::policy;
 mod common;
 
 use experiments::run_setup::RunSetup;
-use experiments::training::batches::prepared;
 use vlia_core::{
     GazeLabel, HandMask, Observation, Policy, PolicyError, PolicyOutput, UnifiedVector,
 };
@@ -44,14 +43,11 @@ impl Policy for ThroughPipeline {
             hand_masks: vec![HandMask::BOTH; native.len()],
             gaze: GazeLabel::MISSING,
         };
-        let masks = self.setup.delta_masks();
-        let model_side = prepared(
-            sample,
-            &masks[&observation.embodiment],
-            &self.output.stats,
-            self.output.normalization,
-        )
-        .map_err(|e| fail(e.to_string()))?;
+        let mut model_side = sample;
+        self.output
+            .transform
+            .apply(&mut model_side)
+            .map_err(|e| fail(e.to_string()))?;
         let actions = self
             .output
             .native_chunk(model_side.actions, observation)

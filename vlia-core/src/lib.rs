@@ -45,6 +45,7 @@ pub mod registry;
 pub mod rotation;
 pub mod sample;
 pub mod sample_store;
+pub mod sample_transform;
 
 pub use action_layout::{ActionMask, Hand, HandMask, UNIFIED_DIM, UnifiedVector};
 pub use batch::Batch;

@@ -6,8 +6,7 @@ use burn::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 
-use vlia_core::delta_actions::from_delta;
-use vlia_core::normalization::{DatasetStats, NormMode};
+use vlia_core::sample_transform::SampleTransform;
 use vlia_core::{Observation, Policy, PolicyError, PolicyOutput, UNIFIED_DIM, UnifiedVector};
 
 use crate::model_inputs::InputBuilder;
@@ -28,15 +27,12 @@ pub struct VliaPolicy {
     pub model: Vlia,
     pub settings: VliaSettings,
     pub builder: InputBuilder,
-    pub stats: DatasetStats,
-    pub normalization: NormMode,
+    /// The run's deltas and normalisation, inverted on the output.
+    pub transform: SampleTransform,
     /// Predict intention before acting.
     pub cot: bool,
     /// Sample intention tokens at this temperature (`None` = greedy).
     pub temperature: Option<f32>,
-    /// The model predicts actions relative to the state on each embodiment's
-    /// `delta_mask` (the run's `data.delta_actions`); off by default.
-    pub delta_actions: bool,
     /// How the reported gaze point is read from the predicted distribution.
     pub intention_decode: IntentionDecode,
     pub device: Device,
@@ -50,8 +46,7 @@ impl VliaPolicy {
         model: Vlia,
         settings: VliaSettings,
         builder: InputBuilder,
-        stats: DatasetStats,
-        normalization: NormMode,
+        transform: SampleTransform,
         device: Device,
         seed: u64,
     ) -> Self {
@@ -59,11 +54,9 @@ impl VliaPolicy {
             model,
             settings,
             builder,
-            stats,
-            normalization,
+            transform,
             cot: true,
             temperature: None,
-            delta_actions: false,
             intention_decode: IntentionDecode::Argmax,
             device,
             rng: StdRng::seed_from_u64(seed),
@@ -81,10 +74,10 @@ impl VliaPolicy {
     pub fn act(&mut self, observation: &Observation) -> crate::error::Result<PolicyAnswer> {
         let index = self.builder.embodiment_index(&observation.embodiment)?;
         let body = self.builder.embodiments[index].clone();
-        let stats = self.stats.get(&observation.embodiment)?;
         let unified_state = body.to_unified(&observation.state)?;
-        let mut state = unified_state;
-        stats.state.normalize(self.normalization, &mut state)?;
+        let state = self
+            .transform
+            .model_state(&observation.embodiment, &unified_state)?;
         let size = observation.image.size();
         let images =
             Tensor::<1>::from_floats(observation.image.to_chw_signed().as_slice(), &self.device)
@@ -165,8 +158,8 @@ impl VliaPolicy {
     }
 
     /// The model's output chunk (normalised, unified, deltas where the run learns them)
-    /// as native actions of `observation`'s embodiment: denormalise, add the state back,
-    /// then the embodiment's own layout.
+    /// as native actions of `observation`'s embodiment: the transform inverted, then the
+    /// embodiment's own layout.
     pub fn native_chunk(
         &self,
         mut chunk: Vec<UnifiedVector>,
@@ -174,14 +167,9 @@ impl VliaPolicy {
     ) -> crate::error::Result<Vec<Vec<f32>>> {
         let index = self.builder.embodiment_index(&observation.embodiment)?;
         let body = self.builder.embodiments[index].clone();
-        let stats = self.stats.get(&observation.embodiment)?;
-        for v in &mut chunk {
-            stats.action.unnormalize(self.normalization, v)?;
-        }
-        if self.delta_actions {
-            let unified_state = body.to_unified(&observation.state)?;
-            from_delta(&mut chunk, &unified_state, &body.delta_mask());
-        }
+        let unified_state = body.to_unified(&observation.state)?;
+        self.transform
+            .invert_chunk(&observation.embodiment, &unified_state, &mut chunk)?;
         Ok(body.chunk_from_unified(&chunk, &observation.state)?)
     }
 }

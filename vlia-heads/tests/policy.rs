@@ -9,6 +9,7 @@ use rand::rngs::StdRng;
 use vlia_backbones::tokenizer::WordTokenizer;
 use vlia_core::config::{EmbodimentSpec, IntentionHeadConfig, ModelConfig, ModelPreset};
 use vlia_core::normalization::{DatasetStats, EmbodimentStats, NormMode, NormStats};
+use vlia_core::sample_transform::SampleTransform;
 use vlia_core::{
     ActionMask, Batch, GazeLabel, GazePoint, HandMask, Image, ImageSize, LayoutKind, Observation,
     Policy, Sample, UNIFIED_DIM,
@@ -140,8 +141,7 @@ fn the_policy_returns_a_gaze_point_and_native_actions() {
         model,
         vlia_settings(&model_config),
         builder,
-        stats,
-        NormMode::ZScore,
+        SampleTransform::new(NormMode::ZScore, stats, Default::default()),
         device,
         3,
     );

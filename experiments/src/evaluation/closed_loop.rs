@@ -65,13 +65,11 @@ pub fn policy(
         model.clone(),
         setup.settings,
         setup.builder.clone(),
-        stats.clone(),
-        setup.config.data.normalization,
+        setup.transform(stats.clone()),
         device.clone(),
         seed,
     );
     policy.cot = cot;
-    policy.delta_actions = setup.config.data.delta_actions;
     policy.intention_decode = setup.config.model.intention_decode;
     policy
 }

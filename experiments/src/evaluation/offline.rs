@@ -14,7 +14,6 @@ use serde::{Deserialize, Serialize};
 use vlia_core::action_layout::{
     Fingertip, fingertip_range, wrist_position_range, wrist_rotation_range,
 };
-use vlia_core::delta_actions::from_delta;
 use vlia_core::gaze::gaze_error_percent;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::rotation::{Rot6d, geodesic_angle_deg};
@@ -25,7 +24,6 @@ use vlia_sim::world::{GazeWorld, Source};
 
 use crate::error::{ExperimentError, Result};
 use crate::run_setup::RunSetup;
-use crate::training::batches::prepared;
 
 /// One held-out frame with the model's prediction.
 #[derive(Clone, Debug)]
@@ -104,7 +102,6 @@ pub fn predict(
     device: &Device,
 ) -> Result<Vec<FramePrediction>> {
     let config = &setup.config;
-    let mode = config.data.normalization;
     let mut frames = Vec::new();
     for (clip, n) in world.frames(Source::HumanOnTask).into_iter().enumerate() {
         for t in (0..n).step_by(FRAME_STRIDE) {
@@ -120,15 +117,16 @@ pub fn predict(
     }
     let camera = *GazeWorld::renderer(&config.world)?.intrinsics();
     let mut rng = StdRng::seed_from_u64(config.eval.seed);
-    let masks = setup.delta_masks();
-    let none = vlia_core::ActionMask::NONE;
-    let mask_of = |s: &Sample| masks.get(&s.embodiment).unwrap_or(&none);
+    let transform = setup.transform(stats.clone());
     let mut out = Vec::with_capacity(frames.len());
     for chunk in frames.chunks(32) {
         let normalized: Vec<Sample> = chunk
             .iter()
-            .map(|(_, _, s)| prepared(s.clone(), mask_of(s), stats, mode))
-            .collect::<Result<_>>()?;
+            .map(|(_, _, s)| {
+                let mut s = s.clone();
+                transform.apply(&mut s).map(|()| s)
+            })
+            .collect::<vlia_core::Result<_>>()?;
         let batch = Batch::collate(&normalized)?;
         let inputs = setup.builder.inputs(&batch, device)?;
         let noise = normal_tensor(
@@ -162,15 +160,11 @@ pub fn predict(
                     _ => (None, None),
                 };
             let clip_data = &world.on_task[*clip].clip;
-            let human = stats.get(&sample.embodiment)?;
-            let mut actions = Vec::with_capacity(config.model.horizon);
-            for step in values[i * per_sample..(i + 1) * per_sample].chunks_exact(UNIFIED_DIM) {
-                let mut v = [0.0f32; UNIFIED_DIM];
-                v.copy_from_slice(step);
-                human.action.unnormalize(mode, &mut v)?;
-                actions.push(v);
-            }
-            from_delta(&mut actions, &sample.state, mask_of(sample));
+            let mut actions: Vec<UnifiedVector> = values[i * per_sample..(i + 1) * per_sample]
+                .chunks_exact(UNIFIED_DIM)
+                .map(|step| std::array::from_fn(|d| step[d]))
+                .collect();
+            transform.invert_chunk(&sample.embodiment, &sample.state, &mut actions)?;
             out.push(FramePrediction {
                 clip: *clip,
                 frame: *t,

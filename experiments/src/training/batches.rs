@@ -1,16 +1,15 @@
 //! Training batches from GazeWorld: which demonstrations a phase draws from, the
 //! human:robot mixture of post-training, synchronised augmentation and normalisation.
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use rand::Rng;
 use vlia_core::augment::{AugmentConfig, Augmentation};
 use vlia_core::config::RobotIntention;
-use vlia_core::delta_actions::to_delta;
 use vlia_core::mixture::MixtureSampler;
-use vlia_core::normalization::{DatasetStats, NormMode};
-use vlia_core::{ActionMask, Batch, Embodiment, GazeLabel, Sample};
+use vlia_core::normalization::DatasetStats;
+use vlia_core::sample_transform::SampleTransform;
+use vlia_core::{Batch, Embodiment, GazeLabel};
 use vlia_sim::world::{GazeWorld, Source};
 
 use crate::error::{ExperimentError, Result};
@@ -35,9 +34,8 @@ pub struct TrainingData {
     pub stats: DatasetStats,
     robot: Arc<dyn Embodiment>,
     horizon: usize,
-    normalization: NormMode,
     augment: Option<AugmentConfig>,
-    delta_masks: BTreeMap<String, ActionMask>,
+    transform: SampleTransform,
     wild: HumanFrames,
     on_task: HumanFrames,
     robot_frames: Vec<(usize, usize)>,
@@ -76,12 +74,11 @@ impl TrainingData {
         };
         Ok(TrainingData {
             world,
+            transform: setup.transform(stats.clone()),
             stats,
             robot: setup.robot.clone(),
             horizon: config.model.horizon,
-            normalization: config.data.normalization,
             augment: config.data.augment,
-            delta_masks: setup.delta_masks(),
             wild,
             on_task,
             robot_frames,
@@ -162,27 +159,11 @@ impl TrainingData {
                 sample.gaze = GazeLabel::MISSING;
             }
             given.push(hint);
-            if let Some(mask) = self.delta_masks.get(&sample.embodiment) {
-                to_delta(&mut sample, mask);
-            }
-            self.stats
-                .normalize_sample(self.normalization, &mut sample)?;
+            self.transform.apply(&mut sample)?;
             samples.push(sample);
         }
         let mut batch = Batch::collate(&samples)?;
         batch.given_intention = given;
         Ok(batch)
     }
-}
-
-/// A held-out sample as the model sees it: deltas on `mask`, then normalised.
-pub fn prepared(
-    mut sample: Sample,
-    mask: &ActionMask,
-    stats: &DatasetStats,
-    mode: NormMode,
-) -> Result<Sample> {
-    to_delta(&mut sample, mask);
-    stats.normalize_sample(mode, &mut sample)?;
-    Ok(sample)
 }

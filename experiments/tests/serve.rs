@@ -6,6 +6,8 @@ use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+
+mod common;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
@@ -27,10 +29,10 @@ fn checkpoint() -> &'static Path {
         let dir = std::env::temp_dir().join(format!("vlia-serve-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
-        let config = dir.join("serve.toml");
-        std::fs::write(
-            &config,
-            format!(
+        common::train(
+            &dir,
+            "serve",
+            &format!(
                 r#"
 [run]
 name = "serve"
@@ -54,17 +56,6 @@ robot_demos = 2
 "#,
                 dir.display()
             ),
-        )
-        .unwrap();
-        let status = Command::new(env!("CARGO_BIN_EXE_vlia"))
-            .args(["train", "--config", config.to_str().unwrap()])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .status()
-            .unwrap();
-        assert!(
-            status.success(),
-            "training the serve test's checkpoint failed"
         );
         dir.join("serve/checkpoints/step_0000008.safetensors")
     })

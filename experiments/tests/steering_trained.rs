@@ -4,7 +4,7 @@
 //! through `vlia serve`'s policy comes closer to an object when its intention is
 //! steered there than when it is steered elsewhere, in unseen ID scenes.
 
-use std::process::{Command, Stdio};
+mod common;
 
 use experiments::serve::{ServeOptions, open};
 use vlia_sim::scene::{Scene, Split};
@@ -18,10 +18,10 @@ fn a_trained_expert_moves_toward_the_object_it_is_steered_to() {
     let dir = std::env::temp_dir().join(format!("vlia-steering-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let config = dir.join("steering.toml");
-    std::fs::write(
-        &config,
-        format!(
+    common::train(
+        &dir,
+        "steering",
+        &format!(
             r#"
 [run]
 name = "steering"
@@ -49,15 +49,7 @@ robot_demos = 100
 "#,
             dir.display()
         ),
-    )
-    .unwrap();
-    let status = Command::new(env!("CARGO_BIN_EXE_vlia"))
-        .args(["train", "--config", config.to_str().unwrap()])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success(), "training the steering checkpoint failed");
+    );
     let checkpoint = dir.join(format!("steering/checkpoints/step_{STEPS:07}.safetensors"));
 
     let registry = vlia_embodiments::builtin_registry();

@@ -1,0 +1,17 @@
+//! Shared by the tests that need a trained checkpoint.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+/// Writes `config` to `dir/<name>.toml` and trains it with the `vlia` binary.
+pub fn train(dir: &Path, name: &str, config: &str) {
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, config).unwrap();
+    let status = Command::new(env!("CARGO_BIN_EXE_vlia"))
+        .args(["train", "--config", path.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "training {} failed", path.display());
+}

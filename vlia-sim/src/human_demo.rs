@@ -507,6 +507,18 @@ impl HumanClip {
         self.project(t, camera, frame.object_positions[self.scene.target])
     }
 
+    /// Pixels of every object of frame `t` (scene order, so the named object is at
+    /// `scene.target`; None behind the camera), then the plate's.
+    pub fn candidate_pixels(&self, t: usize, camera: &PinholeIntrinsics) -> Vec<Option<GazePoint>> {
+        let frame = &self.frames[t.min(self.frames.len() - 1)];
+        frame
+            .object_positions
+            .iter()
+            .chain(std::iter::once(&self.scene.plate))
+            .map(|p| self.project(t, camera, *p))
+            .collect()
+    }
+
     /// The instruction-free guess of frame `t`: the pixel of the object nearest to the
     /// hand's grasp point (in 3-D), whatever the instruction names.
     pub fn nearest_object_pixel(&self, t: usize, camera: &PinholeIntrinsics) -> Option<GazePoint> {

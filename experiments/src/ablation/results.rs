@@ -41,6 +41,12 @@ pub struct VariantSummary {
     pub gaze_error_intention_expected_pct: Option<f64>,
     pub centre_guess_intention_pct: Option<f64>,
     pub nearest_object_intention_pct: Option<f64>,
+    /// On intention frames: the share whose predicted point is nearest the named object,
+    /// and that share for a random pick among the scene's objects.
+    #[serde(default)]
+    pub intention_choice: Option<f64>,
+    #[serde(default)]
+    pub intention_choice_chance: Option<f64>,
     pub gaze_error_all_pct: Option<f64>,
     pub centre_guess_all_pct: Option<f64>,
     pub counterfactual_following: Option<f64>,
@@ -84,6 +90,8 @@ impl VariantSummary {
             gaze_error_intention_expected_pct: intention.and_then(|g| g.expected_pct),
             centre_guess_intention_pct: intention.and_then(|g| g.centre_pct),
             nearest_object_intention_pct: intention.and_then(|g| g.nearest_object_pct),
+            intention_choice: intention.and_then(|g| g.named_object_choice),
+            intention_choice_chance: intention.and_then(|g| g.choice_chance),
             gaze_error_all_pct: decoded(all),
             centre_guess_all_pct: all.and_then(|g| g.centre_pct),
             counterfactual_following: report.counterfactual.as_ref().map(|c| c.followed.rate),
@@ -297,7 +305,7 @@ fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
             cells.join(" | ")
         ));
     }
-    s.push_str("\nOffline, on held-out on-task human clips: gaze error in % of the image diagonal on the labelled *intention* frames (eyes on the named object, hand not yet moving) and on all labelled frames, next to two guesses that never read the instruction (the image centre; the object nearest to the hand). The model column uses the variant's `model.intention_decode` (argmax / expected value in brackets).\n\n| variant | gaze, intention frames | centre guess | nearest object | gaze, all frames | centre guess | fingertip | wrist | wrist rotation |\n|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("\nOffline, on held-out on-task human clips: gaze error in % of the image diagonal on the labelled *intention* frames (eyes on the named object, hand not yet moving) and on all labelled frames, next to two guesses that never read the instruction (the image centre; the object nearest to the hand). The model column uses the variant's `model.intention_decode` (argmax / expected value in brackets). *Named object chosen*: the share of intention frames whose predicted point is nearer to the named object than to any other object or the plate, next to a random pick among the scene's objects.\n\n| variant | gaze, intention frames | centre guess | nearest object | named object chosen (chance) | gaze, all frames | centre guess | fingertip | wrist | wrist rotation |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for v in &results.variants {
         let o = &v.report.offline;
         let m = &v.summary;
@@ -310,11 +318,15 @@ fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
             _ => String::new(),
         };
         s.push_str(&format!(
-            "| {} | {}{both} | {} | {} | {} | {} | {:.2} cm | {:.2} cm | {:.1} deg |\n",
+            "| {} | {}{both} | {} | {} | {} | {} | {} | {:.2} cm | {:.2} cm | {:.1} deg |\n",
             v.name,
             pct(m.gaze_error_intention_pct),
             pct(m.centre_guess_intention_pct),
             pct(m.nearest_object_intention_pct),
+            match (m.intention_choice, m.intention_choice_chance) {
+                (Some(c), Some(chance)) => format!("{:.0}% ({:.0}%)", 100.0 * c, 100.0 * chance),
+                _ => "n/a".to_string(),
+            },
             pct(m.gaze_error_all_pct),
             pct(m.centre_guess_all_pct),
             o.fingertip_error_cm,

@@ -104,20 +104,23 @@ pub fn run(registry: &Registry, config_path: &Path, device: DeviceChoice) -> Res
     let figure = run_dir.join("learning_curves.png");
     learning_curves(&panels(&points), &figure).map_err(|e| e.to_string())?;
     println!(
-        "| step | ID success | ID grasped | ID closest approach, cm | gaze, intention frames % | centre guess % |"
+        "| step | ID success | ID grasped | ID closest approach, cm | gaze, intention frames % | centre guess % | named object chosen % (chance) | counterfactual following % |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     let cell = |v: Option<f64>, scale: f64| v.map_or("n/a".into(), |v| format!("{:.1}", v * scale));
     for p in &points {
         let s = &p.summary;
         println!(
-            "| {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} ({}) | {} |",
             p.step,
             cell(s.success_id(), 100.0),
             cell(s.grasp_id(), 100.0),
             cell(s.closest_approach_cm_id(), 1.0),
             cell(s.gaze_error_intention_pct, 1.0),
             cell(s.centre_guess_intention_pct, 1.0),
+            cell(s.intention_choice, 100.0),
+            cell(s.intention_choice_chance, 100.0),
+            cell(s.counterfactual_following, 100.0),
         );
     }
     println!(
@@ -193,6 +196,25 @@ fn panels(points: &[Point]) -> Vec<CurvePanel> {
                     RGBColor(0, 0, 200),
                     points,
                     |p| p.summary.nearest_object_intention_pct,
+                ),
+            ],
+        });
+        panels.push(CurvePanel {
+            title: "does it look at the named object? (intention frames, counterfactual scenes)"
+                .into(),
+            y_desc: "share".into(),
+            lines: vec![
+                line("named object chosen", RGBColor(200, 0, 0), points, |p| {
+                    p.summary.intention_choice
+                }),
+                line("chance (random object)", grey, points, |p| {
+                    p.summary.intention_choice_chance
+                }),
+                line(
+                    "counterfactual following",
+                    RGBColor(0, 120, 0),
+                    points,
+                    |p| p.summary.counterfactual_following,
                 ),
             ],
         });

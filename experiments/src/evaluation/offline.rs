@@ -34,6 +34,9 @@ pub struct FramePrediction {
     pub phase: ClipPhase,
     /// The instruction-free guess: the object nearest to the hand.
     pub nearest_object: Option<GazePoint>,
+    /// Pixels of the scene's objects (the named one at `named_object`), then the plate.
+    pub candidates: Vec<Option<GazePoint>>,
+    pub named_object: usize,
     /// The predicted gaze: the argmax tokens' bin centre, and the expected point.
     pub gaze: Option<GazePoint>,
     pub gaze_expected: Option<GazePoint>,
@@ -54,6 +57,14 @@ pub struct PhaseGaze {
     pub expected_pct: Option<f64>,
     pub centre_pct: Option<f64>,
     pub nearest_object_pct: Option<f64>,
+    /// Object choice: the share of frames whose predicted point (argmax) is nearer to the
+    /// named object than to any other object or the plate. It separates "looks at the
+    /// right object" from "looks at an object"; `choice_chance` is what picking one of
+    /// the scene's objects at random scores (the mean of 1 / objects).
+    #[serde(default)]
+    pub named_object_choice: Option<f64>,
+    #[serde(default)]
+    pub choice_chance: Option<f64>,
 }
 
 /// Means over held-out frames.
@@ -171,6 +182,8 @@ pub fn predict(
                 sample: sample.clone(),
                 phase: clip_data.phase(*t),
                 nearest_object: clip_data.nearest_object_pixel(*t, &camera),
+                candidates: clip_data.candidate_pixels(*t, &camera),
+                named_object: clip_data.scene.target,
                 gaze,
                 gaze_expected,
                 actions,
@@ -220,7 +233,37 @@ fn phase_gaze(name: &str, predictions: &[&FramePrediction]) -> PhaseGaze {
             ))
         }),
         nearest_object_pct: mean_of(&|p| p.nearest_object),
+        named_object_choice: share(labelled.iter().filter_map(|p| {
+            p.gaze
+                .map(|g| chosen_candidate(g, &p.candidates) == Some(p.named_object))
+        })),
+        choice_chance: mean(
+            labelled
+                .iter()
+                .filter(|p| p.gaze.is_some())
+                .map(|p| 1.0 / (p.candidates.len() - 1).max(1) as f64),
+        ),
     }
+}
+
+/// The index of the candidate nearest to `point` (None when none is in view).
+fn chosen_candidate(point: GazePoint, candidates: &[Option<GazePoint>]) -> Option<usize> {
+    candidates
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| c.map(|c| (i, c.distance(point))))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
+/// The share of `true`s (None for no values).
+fn share(values: impl Iterator<Item = bool>) -> Option<f64> {
+    mean(values.map(|v| if v { 1.0 } else { 0.0 }))
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    (n > 0).then(|| sum / n as f64)
 }
 
 /// The metrics of a set of predictions (positions are in metres in the unified layout).
@@ -279,5 +322,39 @@ impl OfflineMetrics {
     /// The gaze figures of `phase` ("all" for every frame).
     pub fn phase(&self, phase: &str) -> Option<&PhaseGaze> {
         self.gaze_by_phase.iter().find(|g| g.phase == phase)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_nearest_candidate_in_view_is_chosen() {
+        let candidates = [
+            Some(GazePoint::new(10.0, 10.0)),
+            None,
+            Some(GazePoint::new(40.0, 30.0)),
+            Some(GazePoint::new(12.0, 14.0)),
+        ];
+        assert_eq!(
+            chosen_candidate(GazePoint::new(11.0, 13.5), &candidates),
+            Some(3)
+        );
+        assert_eq!(
+            chosen_candidate(GazePoint::new(30.0, 30.0), &candidates),
+            Some(2)
+        );
+        assert_eq!(
+            chosen_candidate(GazePoint::new(30.0, 30.0), &[None, None]),
+            None
+        );
+    }
+
+    #[test]
+    fn shares_and_means_of_nothing_are_none() {
+        assert_eq!(share([true, false, true, true].into_iter()), Some(0.75));
+        assert_eq!(share(std::iter::empty()), None);
+        assert_eq!(mean([1.0, 2.0].into_iter()), Some(1.5));
     }
 }

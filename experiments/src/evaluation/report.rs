@@ -196,17 +196,22 @@ impl EvalReport {
             o.wrist_error_cm,
             o.wrist_rotation_error_deg
         ));
-        s.push_str("Held-out gaze error per phase (labelled frames; % of the image diagonal):\n\n| phase | frames | model (argmax) | model (expected) | centre guess | nearest object to the hand |\n|---|---|---|---|---|---|\n");
+        s.push_str("Held-out gaze error per phase (labelled frames; % of the image diagonal):\n\n| phase | frames | model (argmax) | model (expected) | centre guess | nearest object to the hand | named object chosen (chance) |\n|---|---|---|---|---|---|---|\n");
         let pct = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.1}%"));
         for g in &o.gaze_by_phase {
             s.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {} |\n",
                 g.phase,
                 g.frames,
                 pct(g.argmax_pct),
                 pct(g.expected_pct),
                 pct(g.centre_pct),
-                pct(g.nearest_object_pct)
+                pct(g.nearest_object_pct),
+                match (g.named_object_choice, g.choice_chance) {
+                    (Some(c), Some(chance)) =>
+                        format!("{:.0}% ({:.0}%)", 100.0 * c, 100.0 * chance),
+                    _ => "n/a".to_string(),
+                }
             ));
         }
         s.push('\n');

@@ -69,6 +69,10 @@ enum Command {
         /// Compute device: flex, ndarray or wgpu (the last two need their cargo features).
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
+        /// Threads per training step, each on a shard of the batch (default: the number
+        /// of CPU cores). The result depends on it only through floating-point rounding.
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Learning curves: evaluate every checkpoint a run kept (`train.keep_every`) as `eval`
     /// does, reusing earlier reports, and draw `<run>/learning_curves.png`.
@@ -108,9 +112,12 @@ enum Command {
         output_dir: Option<PathBuf>,
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
-        /// Trainings / evaluations at once (default: the number of CPU cores; each uses one).
+        /// Trainings / evaluations at once (default: the number of CPU cores).
         #[arg(long)]
         jobs: Option<usize>,
+        /// Threads per training step (default: the cores divided by --jobs, at least 1).
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Serve a checkpoint over openpi's websocket protocol (openpi-client's
     /// `WebsocketClientPolicy` connects unchanged); a request's `gaze` steers the intention.
@@ -173,7 +180,8 @@ fn main() -> ExitCode {
             resume,
             stop_after,
             device,
-        } => commands::train::run(&registry, &config, resume, stop_after, device),
+            threads,
+        } => commands::train::run(&registry, &config, resume, stop_after, device, threads),
         Command::Eval {
             checkpoint,
             config,
@@ -208,7 +216,10 @@ fn main() -> ExitCode {
             output_dir,
             device,
             jobs,
-        } => commands::ablate::run(&registry, &config, preset, output_dir, device, jobs),
+            threads,
+        } => commands::ablate::run(
+            &registry, &config, preset, output_dir, device, jobs, threads,
+        ),
         Command::Gen {
             config,
             preview,

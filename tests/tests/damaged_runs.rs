@@ -53,6 +53,7 @@ fn options(dir: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions 
         stop_after,
         device: Device::flex(),
         progress: ProgressOutput::Hidden,
+        threads: 1,
     }
 }
 

@@ -38,6 +38,7 @@ fn options(config: &Path, out: &Path) -> AblationOptions {
         device: Device::flex(),
         // Two at a time: exercises the worker threads (results must not depend on it).
         jobs: 2,
+        threads: 1,
         progress: ProgressOutput::Hidden,
     }
 }

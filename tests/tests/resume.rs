@@ -1,7 +1,8 @@
 //! Resuming a training continues it exactly: a run interrupted twice (once inside
 //! pre-training, with optimiser state in the checkpoint, once inside post-training) and
 //! resumed ends with the same metrics and bit-identical weights, EMA included, as an
-//! uninterrupted run of the same config on the same device.
+//! uninterrupted run of the same config on the same device and thread count. Two
+//! data-parallel threads train the same model as one, up to floating-point rounding.
 
 use std::path::Path;
 
@@ -48,13 +49,14 @@ robot_demos = 2
 execute_steps = 8
 "#;
 
-fn options(dir: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions {
+fn options(dir: &Path, resume: bool, stop_after: Option<usize>, threads: usize) -> TrainOptions {
     TrainOptions {
         out_dir: dir.to_path_buf(),
         resume,
         stop_after,
         device: Device::flex(),
         progress: ProgressOutput::Hidden,
+        threads,
     }
 }
 
@@ -83,22 +85,31 @@ fn weights(path: &Path) -> Vec<(String, Vec<u8>)> {
 
 #[test]
 fn an_interrupted_and_resumed_run_equals_an_uninterrupted_one() {
+    interrupted_and_resumed(1);
+}
+
+#[test]
+fn an_interrupted_and_resumed_run_on_two_threads_equals_an_uninterrupted_one() {
+    interrupted_and_resumed(2);
+}
+
+fn interrupted_and_resumed(threads: usize) {
     let registry = vlia_embodiments::builtin_registry();
     let config: ExperimentConfig = parse_config(CONFIG, "resume test", &registry).unwrap();
     let setup = RunSetup::new(&config, &registry).unwrap();
     let root = tempfile::tempdir().unwrap();
     let (whole, pieces) = (root.path().join("whole"), root.path().join("pieces"));
 
-    let uninterrupted = train(&setup, &options(&whole, false, None)).unwrap();
+    let uninterrupted = train(&setup, &options(&whole, false, None, threads)).unwrap();
     assert_eq!(uninterrupted.steps_done, 12);
 
-    let first = train(&setup, &options(&pieces, false, Some(5))).unwrap();
+    let first = train(&setup, &options(&pieces, false, Some(5), threads)).unwrap();
     assert_eq!(first.steps_done, 5);
     // Starting again without --resume must refuse rather than overwrite the run.
-    assert!(train(&setup, &options(&pieces, false, None)).is_err());
-    let second = train(&setup, &options(&pieces, true, Some(9))).unwrap();
+    assert!(train(&setup, &options(&pieces, false, None, threads)).is_err());
+    let second = train(&setup, &options(&pieces, true, Some(9), threads)).unwrap();
     assert_eq!(second.steps_done, 9);
-    let resumed = train(&setup, &options(&pieces, true, None)).unwrap();
+    let resumed = train(&setup, &options(&pieces, true, None, threads)).unwrap();
     assert_eq!(resumed.steps_done, 12);
 
     let (a, b) = (metrics(&whole), metrics(&pieces));
@@ -119,7 +130,7 @@ fn an_interrupted_and_resumed_run_equals_an_uninterrupted_one() {
     }
     // The weights moved at all (the comparison above is not between two initialisations).
     let fresh = tempfile::tempdir().unwrap();
-    let one_step = train(&setup, &options(fresh.path(), false, Some(1))).unwrap();
+    let one_step = train(&setup, &options(fresh.path(), false, Some(1), threads)).unwrap();
     assert_ne!(weights(&one_step.checkpoint), wa);
     // Only the latest checkpoint and the end of pre-training are kept.
     let mut kept: Vec<String> = std::fs::read_dir(pieces.join("checkpoints"))
@@ -140,16 +151,65 @@ fn resuming_with_another_config_is_refused() {
     let config: ExperimentConfig = parse_config(CONFIG, "resume test", &registry).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let setup = RunSetup::new(&config, &registry).unwrap();
-    train(&setup, &options(dir.path(), false, Some(2))).unwrap();
+    train(&setup, &options(dir.path(), false, Some(2), 1)).unwrap();
     let mut changed = config.clone();
     changed.train.learning_rate = 5e-4;
     let other = RunSetup::new(&changed, &registry).unwrap();
-    let error = train(&other, &options(dir.path(), true, None))
+    let error = train(&other, &options(dir.path(), true, None, 1))
         .unwrap_err()
         .to_string();
     assert!(error.contains("different config"), "{error}");
     assert!(
         error.contains("train.learning_rate: 0.001 vs 0.0005"),
         "the key and both values are named: {error}"
+    );
+}
+
+/// The tensors of a checkpoint as f32 values (the model's and EMA's are stored in f32).
+fn values(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
+}
+
+#[test]
+fn two_threads_train_the_same_model_as_one() {
+    let registry = vlia_embodiments::builtin_registry();
+    let config: ExperimentConfig = parse_config(CONFIG, "resume test", &registry).unwrap();
+    let setup = RunSetup::new(&config, &registry).unwrap();
+    let root = tempfile::tempdir().unwrap();
+    let (one, two) = (root.path().join("one"), root.path().join("two"));
+    let a = train(&setup, &options(&one, false, None, 1)).unwrap();
+    let b = train(&setup, &options(&two, false, None, 2)).unwrap();
+    // Losses: each step's batch, draws and weights are the same; only the order of
+    // floating-point sums differs (two shards' partial sums, then their sum).
+    let (ma, mb) = (metrics(&one), metrics(&two));
+    assert_eq!(ma.len(), 12);
+    let mut worst_loss = 0.0f32;
+    for (x, y) in ma.iter().zip(&mb) {
+        let relative = (x.loss - y.loss).abs() / x.loss.abs().max(1e-6);
+        worst_loss = worst_loss.max(relative);
+    }
+    // Weights after 12 AdamW steps with clipping and the EMA.
+    let (wa, wb) = (weights(&a.checkpoint), weights(&b.checkpoint));
+    assert_eq!(wa.len(), wb.len());
+    let mut worst_weight = 0.0f32;
+    for ((na, da), (nb, db)) in wa.iter().zip(&wb) {
+        assert_eq!(na, nb);
+        for (x, y) in values(da).iter().zip(values(db)) {
+            worst_weight = worst_weight.max((x - y).abs());
+        }
+    }
+    eprintln!(
+        "1 vs 2 threads: worst relative loss difference {worst_loss:e}, worst weight difference {worst_weight:e}"
+    );
+    assert!(
+        worst_loss < 1e-4,
+        "losses differ by {worst_loss:e} (relative)"
+    );
+    assert!(
+        worst_weight < 1e-4,
+        "weights differ by up to {worst_weight:e}"
     );
 }

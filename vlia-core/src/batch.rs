@@ -87,6 +87,34 @@ impl Batch {
         }
         Ok(batch)
     }
+
+    /// Samples `rows` of the batch as a batch of their own (a data-parallel shard).
+    /// Errors on an empty or out-of-range `rows`.
+    pub fn rows(&self, rows: std::ops::Range<usize>) -> Result<Batch> {
+        if rows.is_empty() || rows.end > self.size {
+            return Err(CoreError::invalid(format!(
+                "rows {rows:?} of a batch of {} samples",
+                self.size
+            )));
+        }
+        let per = |width: usize| rows.start * width..rows.end * width;
+        let pixels = 3 * self.image_size.width as usize * self.image_size.height as usize;
+        let steps = self.horizon * UNIFIED_DIM;
+        Ok(Batch {
+            size: rows.len(),
+            horizon: self.horizon,
+            image_size: self.image_size,
+            images: self.images[per(pixels)].to_vec(),
+            instructions: self.instructions[rows.clone()].to_vec(),
+            embodiments: self.embodiments[rows.clone()].to_vec(),
+            states: self.states[per(UNIFIED_DIM)].to_vec(),
+            actions: self.actions[per(steps)].to_vec(),
+            action_loss_mask: self.action_loss_mask[per(steps)].to_vec(),
+            gaze: self.gaze[per(2)].to_vec(),
+            gaze_mask: self.gaze_mask[rows.clone()].to_vec(),
+            given_intention: self.given_intention[rows].to_vec(),
+        })
+    }
 }
 
 #[cfg(test)]
@@ -128,6 +156,28 @@ mod tests {
         assert_eq!(batch.gaze_mask, vec![1.0, 0.0]);
         let second: f32 = batch.action_loss_mask[3 * UNIFIED_DIM..].iter().sum();
         assert_eq!(second, (3 * 24) as f32);
+    }
+
+    #[test]
+    fn rows_of_a_batch_are_the_batch_of_those_samples() {
+        let samples: Vec<Sample> = (0..5)
+            .map(|i| {
+                let mut s = sample(
+                    2,
+                    HandMask::BOTH,
+                    GazeLabel::valid(GazePoint::new(i as f32, 1.0)),
+                );
+                s.state[0] = i as f32;
+                s.instruction = format!("sample {i}");
+                s
+            })
+            .collect();
+        let batch = Batch::collate(&samples).unwrap();
+        let tail = batch.rows(2..5).unwrap();
+        assert_eq!(tail, Batch::collate(&samples[2..]).unwrap());
+        assert_eq!(batch.rows(0..5).unwrap(), batch);
+        assert!(batch.rows(3..6).is_err());
+        assert!(batch.rows(2..2).is_err());
     }
 
     #[test]

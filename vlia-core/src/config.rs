@@ -161,6 +161,11 @@ pub struct ModelConfig {
     /// Sizes that replace the preset's (absent = the preset's).
     #[serde(default)]
     pub size: ModelSize,
+    /// Gaussian label smoothing of the intention targets: sigma in pixels of the model's
+    /// image (0 = one-hot targets, the paper's plain cross-entropy). See
+    /// `IntentionHead::soft_targets`.
+    #[serde(default)]
+    pub intention_label_sigma_px: f64,
 }
 
 /// The starting point of the intention tokens' embedding table.
@@ -224,6 +229,7 @@ impl Default for ModelConfig {
             intention_decode: IntentionDecode::default(),
             intention_embedding: IntentionEmbedding::default(),
             size: ModelSize::default(),
+            intention_label_sigma_px: 0.0,
         }
     }
 }
@@ -672,6 +678,12 @@ impl ModelConfig {
         });
         c.at_least("euler_steps", self.euler_steps, 1);
         c.in_range("lambda_action", self.lambda_action, 0.0, 1e6);
+        c.in_range(
+            "intention_label_sigma_px",
+            self.intention_label_sigma_px,
+            0.0,
+            1e4,
+        );
         c.in_range("lambda_intent", self.lambda_intent, 0.0, 1e6);
         c.in_range("intention_dropout", self.intention_dropout, 0.0, 1.0);
         match self.intention_head {

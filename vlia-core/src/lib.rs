@@ -34,6 +34,7 @@ pub mod gaze;
 pub mod gaze_filter;
 pub mod gaze_resample;
 pub mod grad_clip;
+pub mod grad_sum;
 pub mod hand_pose;
 pub mod image;
 pub mod io;

@@ -66,6 +66,48 @@ pub trait IntentionHead: Send + Sync + std::fmt::Debug {
         Ok(point)
     }
 
+    /// Training targets with Gaussian label smoothing, as SimCC does for coordinate bins:
+    /// one distribution over `num_classes()` per token, class `c` weighted by
+    /// `exp(-d^2 / 2 sigma^2)`, where `d` is the pixel distance from `gaze` to the point
+    /// decoded when that token alone takes class `c` (the others keep `gaze`'s bins).
+    /// Near misses then cost less than far ones, which a one-hot target cannot say.
+    /// `sigma_px <= 0` gives the one-hot encoding of `encode`.
+    fn soft_targets(
+        &self,
+        gaze: GazePoint,
+        image: ImageSize,
+        sigma_px: f32,
+    ) -> crate::Result<Vec<Vec<f32>>> {
+        let tokens = self.encode(gaze, image)?;
+        let classes = self.num_classes();
+        (0..tokens.len())
+            .map(|position| {
+                if sigma_px <= 0.0 {
+                    let mut row = vec![0.0; classes];
+                    row[tokens[position] as usize] = 1.0;
+                    return Ok(row);
+                }
+                let mut probe = tokens.clone();
+                let squared: Vec<f64> = (0..classes)
+                    .map(|class| {
+                        probe[position] = class as u32;
+                        let q = self.decode(&probe, image)?;
+                        Ok(f64::from(q.distance(gaze)).powi(2))
+                    })
+                    .collect::<crate::Result<_>>()?;
+                // Relative to the nearest class, so no weight underflows to all zeros.
+                let nearest = squared.iter().copied().fold(f64::INFINITY, f64::min);
+                let two_var = 2.0 * f64::from(sigma_px).powi(2);
+                let weights: Vec<f64> = squared
+                    .iter()
+                    .map(|d| (-(d - nearest) / two_var).exp())
+                    .collect();
+                let total: f64 = weights.iter().sum();
+                Ok(weights.iter().map(|w| (w / total) as f32).collect())
+            })
+            .collect()
+    }
+
     /// Next-token cross-entropy of `logits` `[B, tokens, classes]` against `targets`
     /// `[B, tokens]`, averaged over the samples whose `gaze_mask` `[B]` is 1; samples with
     /// mask 0 contribute exactly nothing (value or gradient). Returns a scalar `[1]`.

@@ -59,6 +59,7 @@ fn batch(b: usize, image: usize, device: &Device) -> (VliaInputs, VliaTargets) {
     };
     let targets = VliaTargets {
         actions: normal_tensor(&mut rng, [b, HORIZON, 48], device),
+        intention_soft: None,
         action_mask: Tensor::<3>::ones([b, HORIZON, 48], device),
         intention: vec![vec![3, 7]; b],
         gaze_valid: (0..b).map(|i| i % 2 == 0).collect(),

@@ -21,6 +21,8 @@ pub struct InputBuilder {
     pub embodiments: Vec<Arc<dyn Embodiment>>,
     /// Text positions (instructions are padded to this many tokens).
     pub text_len: usize,
+    /// `model.intention_label_sigma_px`: > 0 gives soft intention targets.
+    pub label_sigma_px: f32,
 }
 
 impl InputBuilder {
@@ -42,6 +44,7 @@ impl InputBuilder {
             head: crate::intention::intention_head(&model.intention_head),
             embodiments,
             text_len: crate::model_config::text_len(model.preset),
+            label_sigma_px: model.intention_label_sigma_px as f32,
         })
     }
 
@@ -140,23 +143,39 @@ impl InputBuilder {
                 _ => Ok(None),
             })
             .collect::<vlia_core::Result<Vec<_>>>()?;
+        let soft = self.label_sigma_px > 0.0 && k > 0;
+        let classes = self.head.num_classes();
+        let mut soft_rows = Vec::with_capacity(if soft { b * k * classes } else { 0 });
         for i in 0..b {
             let valid = batch.gaze_mask[i] > 0.5 && k > 0;
+            let gaze = GazePoint::new(batch.gaze[2 * i], batch.gaze[2 * i + 1]);
             let tokens = if valid {
-                self.head.encode(
-                    GazePoint::new(batch.gaze[2 * i], batch.gaze[2 * i + 1]),
-                    batch.image_size,
-                )?
+                self.head.encode(gaze, batch.image_size)?
             } else {
                 vec![0; k]
             };
+            if soft {
+                if valid {
+                    let rows =
+                        self.head
+                            .soft_targets(gaze, batch.image_size, self.label_sigma_px)?;
+                    soft_rows.extend(rows.into_iter().flatten());
+                } else {
+                    // Masked out of the loss; any distribution will do.
+                    soft_rows.extend(std::iter::repeat_n(1.0 / classes as f32, k * classes));
+                }
+            }
             intention.push(tokens);
             gaze_valid.push(valid);
         }
+        let intention_soft = soft.then(|| {
+            Tensor::<1>::from_floats(soft_rows.as_slice(), device).reshape([b, k, classes])
+        });
         Ok(VliaTargets {
             actions,
             action_mask,
             intention,
+            intention_soft,
             gaze_valid,
             given,
         })

@@ -107,6 +107,9 @@ pub struct VliaTargets {
     pub action_mask: Tensor<3>,
     /// `B` rows of K intention tokens (anything where the gaze is invalid).
     pub intention: Vec<Vec<u32>>,
+    /// `[B, K, classes]` smoothed target distributions that replace the one-hot
+    /// `intention` in the loss (`model.intention_label_sigma_px`), or `None`.
+    pub intention_soft: Option<Tensor<3>>,
     /// `B` flags: whether the gaze label is valid.
     pub gaze_valid: Vec<bool>,
     /// `B` rows of K tokens the expert is conditioned on where there is no gaze label
@@ -120,6 +123,75 @@ pub struct VliaLoss {
     pub action: Tensor<1>,
     pub intent: Tensor<1>,
     pub total: Tensor<1>,
+}
+
+/// The random draws of one training loss, per sample. They are drawn for the whole
+/// batch and split across data-parallel shards, so a sample's draws do not depend on how
+/// the batch is split.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LossDraws {
+    /// `B` flags: this sample's expert sees no intention tokens (intention dropout).
+    pub dropped: Vec<bool>,
+    /// `[B, H, 48]` flow-matching noise, row-major.
+    pub noise: Vec<f32>,
+    /// `B` flow times in [0, 1).
+    pub times: Vec<f32>,
+}
+
+impl LossDraws {
+    /// Draws for `batch` samples of `per_sample` noise values each: the dropout flags
+    /// first (none drawn when `dropout` is 0), then the noise, then the times.
+    pub fn draw(rng: &mut StdRng, batch: usize, per_sample: usize, dropout: f64) -> Self {
+        let dropped = (0..batch)
+            .map(|_| dropout > 0.0 && rng.random_bool(dropout.min(1.0)))
+            .collect();
+        let noise = (0..batch * per_sample)
+            .map(|_| StandardNormal.sample(rng))
+            .collect();
+        let times = (0..batch).map(|_| rng.random::<f32>()).collect();
+        LossDraws {
+            dropped,
+            noise,
+            times,
+        }
+    }
+
+    /// The draws of samples `rows`.
+    pub fn rows(&self, rows: std::ops::Range<usize>) -> Self {
+        let per_sample = self.noise.len() / self.times.len().max(1);
+        LossDraws {
+            dropped: self.dropped[rows.clone()].to_vec(),
+            noise: self.noise[rows.start * per_sample..rows.end * per_sample].to_vec(),
+            times: self.times[rows].to_vec(),
+        }
+    }
+}
+
+/// The weight of a shard's losses in the whole batch's: each loss is a mean over its
+/// counted elements (gaze-labelled samples; unmasked action values), so a shard's mean
+/// counts `shard count / batch count` of the batch's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LossShare {
+    pub action: f64,
+    pub intent: f64,
+}
+
+impl LossShare {
+    /// The whole batch (losses unscaled).
+    pub const WHOLE: LossShare = LossShare {
+        action: 1.0,
+        intent: 1.0,
+    };
+
+    /// The share of a shard with `shard` counted elements in a batch with `batch`; a
+    /// loss whose mean clamps an empty count to 1 is scaled consistently.
+    pub fn of(shard_action: f64, batch_action: f64, shard_intent: f64, batch_intent: f64) -> Self {
+        let ratio = |shard: f64, batch: f64| shard.max(1.0) / batch.max(1.0);
+        LossShare {
+            action: ratio(shard_action, batch_action),
+            intent: ratio(shard_intent, batch_intent),
+        }
+    }
 }
 
 /// How inference picks the intention tokens the expert acts on.
@@ -347,6 +419,22 @@ impl Vlia {
         settings: &VliaSettings,
         rng: &mut StdRng,
     ) -> VliaLoss {
+        let [b, h, d] = targets.actions.dims();
+        let draws = LossDraws::draw(rng, b, h * d, settings.intention_dropout);
+        self.loss_with(inputs, targets, settings, &draws, LossShare::WHOLE)
+    }
+
+    /// The training losses with the random draws given: the losses of a data-parallel
+    /// shard scaled by `share`, so that the shards' losses (and gradients) add up to those
+    /// of the whole batch.
+    pub fn loss_with(
+        &self,
+        inputs: &VliaInputs,
+        targets: &VliaTargets,
+        settings: &VliaSettings,
+        draws: &LossDraws,
+        share: LossShare,
+    ) -> VliaLoss {
         let device = inputs.states.device();
         let b = inputs.text_valid.len();
         let (cache, valid) = self.prefix(inputs);
@@ -379,7 +467,12 @@ impl Vlia {
                         .as_slice(),
                     &device,
                 );
-                crate::intention::masked_cross_entropy(logits, tgt, mask)
+                match &targets.intention_soft {
+                    Some(soft) => {
+                        crate::intention::masked_soft_cross_entropy(logits, soft.clone(), mask)
+                    }
+                    None => crate::intention::masked_cross_entropy(logits, tgt, mask),
+                }
             }
             None => Tensor::<1>::zeros([1], &device),
         };
@@ -389,9 +482,7 @@ impl Vlia {
                 let allowed = targets.gaze_valid[i]
                     || targets.given[i].is_some()
                     || settings.robot_intention_predicted;
-                let dropped = settings.intention_dropout > 0.0
-                    && rng.random_bool(settings.intention_dropout.min(1.0));
-                allowed && !dropped
+                allowed && !draws.dropped[i]
             })
             .collect();
         let context_valid: Vec<Vec<bool>> = (0..b)
@@ -404,9 +495,8 @@ impl Vlia {
             })
             .collect();
         let [_, h, d] = targets.actions.dims();
-        let noise = normal_tensor(rng, [b, h, d], &device);
-        let times: Vec<f32> = (0..b).map(|_| rng.random::<f32>()).collect();
-        let time = Tensor::<1>::from_floats(times.as_slice(), &device);
+        let noise = Tensor::<1>::from_floats(draws.noise.as_slice(), &device).reshape([b, h, d]);
+        let time = Tensor::<1>::from_floats(draws.times.as_slice(), &device);
         let context = self.expert_context(cache, &context_valid, p, inputs);
         let action = self.expert.loss(
             &context,
@@ -416,6 +506,11 @@ impl Vlia {
             noise,
             time,
         );
+        let (action, intent) = if share == LossShare::WHOLE {
+            (action, intent)
+        } else {
+            (action * share.action, intent * share.intent)
+        };
         let total =
             action.clone() * settings.lambda_action + intent.clone() * settings.lambda_intent;
         VliaLoss {

@@ -67,6 +67,7 @@ fn batch(device: &Device, seed: u64) -> (VliaInputs, VliaTargets) {
     let action_dims = Tensor::<1>::from_floats(dims.as_slice(), device).reshape([b, 48]);
     let targets = VliaTargets {
         actions,
+        intention_soft: None,
         action_mask,
         intention: vec![vec![3, 9], vec![0, 0], vec![15, 1]],
         gaze_valid: vec![true, false, true],
@@ -207,6 +208,7 @@ fn masks_cut_gradients_and_values_exactly() {
     let actions = targets.actions.clone().require_grad();
     let targets = VliaTargets {
         actions: actions.clone(),
+        intention_soft: None,
         ..targets
     };
     let loss = model.loss(

@@ -39,6 +39,8 @@ pub struct AblationOptions {
     pub device: Device,
     /// Runs at once (at least 1).
     pub jobs: usize,
+    /// Threads per training step (`TrainOptions::threads`).
+    pub threads: usize,
     pub progress: ProgressOutput,
 }
 
@@ -152,6 +154,7 @@ fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Re
             stop_after: None,
             device: options.device.clone(),
             progress: options.progress.clone(),
+            threads: options.threads,
         },
     )?;
     Ok(Trained {

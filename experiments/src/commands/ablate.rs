@@ -14,11 +14,13 @@ pub fn run(
     output_dir: Option<PathBuf>,
     device: DeviceChoice,
     jobs: Option<usize>,
+    threads: Option<usize>,
 ) -> Result<(), String> {
-    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = jobs.unwrap_or_else(super::cores);
     if jobs == 0 {
         return Err("--jobs must be at least 1".into());
     }
+    let threads = super::thread_count(threads, jobs)?;
     let outcome = run_ablation(
         &AblationOptions {
             config_path: config_path.to_path_buf(),
@@ -26,6 +28,7 @@ pub fn run(
             output_dir,
             device: device.device().map_err(|e| e.to_string())?,
             jobs,
+            threads,
             progress: if jobs > 1 {
                 ProgressOutput::Shared(indicatif::MultiProgress::new())
             } else {

@@ -30,3 +30,17 @@ pub fn load_run(registry: &Registry, path: &Path) -> Result<(ExperimentConfig, R
     let setup = RunSetup::new(&config, registry).map_err(|e| format!("{}: {e}", path.display()))?;
     Ok((config, setup))
 }
+
+/// The CPU cores this process may use.
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// `--threads`, or the cores shared by `jobs` concurrent runs (at least 1).
+pub fn thread_count(threads: Option<usize>, jobs: usize) -> Result<usize, String> {
+    match threads {
+        Some(0) => Err("--threads must be at least 1".into()),
+        Some(n) => Ok(n),
+        None => Ok((cores() / jobs.max(1)).max(1)),
+    }
+}

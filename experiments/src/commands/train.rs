@@ -12,7 +12,9 @@ pub fn run(
     resume: bool,
     stop_after: Option<usize>,
     device: DeviceChoice,
+    threads: Option<usize>,
 ) -> Result<(), String> {
+    let threads = super::thread_count(threads, 1)?;
     let (config, setup) = super::load_run(registry, config_path)?;
     let out_dir = config.run.output_dir.join(&config.run.name);
     let outcome = train(
@@ -23,6 +25,7 @@ pub fn run(
             stop_after,
             device: device.device().map_err(|e| e.to_string())?,
             progress: ProgressOutput::Terminal,
+            threads,
         },
     )
     .map_err(|e| e.to_string())?;

@@ -2,6 +2,7 @@
 
 pub mod batches;
 pub mod checkpoint;
+pub mod data_parallel;
 pub mod ema;
 pub mod human_frames;
 pub mod metrics_log;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamWConfig, ModuleOptimizer};
 use burn::prelude::*;
 use vlia_core::config::ExperimentConfig;
 use vlia_core::grad_clip::clip_global_norm;
@@ -19,6 +19,7 @@ use crate::error::{ExperimentError, Result};
 use crate::run_setup::{ProgressOutput, RunSetup};
 use crate::training::batches::TrainingData;
 use crate::training::checkpoint::{self, CheckpointMeta};
+use crate::training::data_parallel::loss_and_gradients;
 use crate::training::ema;
 use crate::training::metrics_log::{MetricsLog, StepRecord};
 use crate::training::phase::{phase_of, total_steps};
@@ -38,6 +39,9 @@ pub struct TrainOptions {
     pub device: Device,
     /// Where the progress bar goes.
     pub progress: ProgressOutput,
+    /// Threads that compute each step (data-parallel shards of the batch, see
+    /// `training::data_parallel`); 1 = the single-threaded path.
+    pub threads: usize,
 }
 
 /// What a training produced.
@@ -243,21 +247,21 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         let step_started = Instant::now();
         // The batch and the generator of this step, which goes on into the loss.
         let PreparedBatch { batch, mut rng, .. } = batches.next(step)?;
-        let inputs = setup.builder.inputs(&batch, &device)?;
-        let targets = setup.builder.targets(&batch, &device)?;
         let settings = setup.settings_for(at.phase);
-        let loss = model.loss(&inputs, &targets, &settings, &mut rng);
-        let values = [
-            loss.total.clone().into_scalar::<f32>(),
-            loss.action.clone().into_scalar::<f32>(),
-            loss.intent.clone().into_scalar::<f32>(),
-        ];
-        if values.iter().any(|v| !v.is_finite()) {
+        let (values, mut grads) = loss_and_gradients(
+            setup,
+            &model,
+            &batch,
+            &settings,
+            &mut rng,
+            options.threads,
+            &device,
+        )?;
+        if !values.is_finite() {
             return Err(ExperimentError::Invalid(format!(
                 "step {step}: the loss is not finite ({values:?}); lower train.learning_rate or train.grad_clip_norm (the last checkpoint is kept)"
             )));
         }
-        let mut grads = GradientsParams::from_grads(loss.total.backward(), &model);
         let grad_norm = clip_global_norm(&model, &mut grads, train.grad_clip_norm);
         let lr = warmup_cosine(
             at.local,
@@ -274,9 +278,9 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         let record = StepRecord {
             step,
             phase: at.phase,
-            loss: values[0],
-            action_loss: values[1],
-            intent_loss: values[2],
+            loss: values.total,
+            action_loss: values.action,
+            intent_loss: values.intent,
             learning_rate: lr,
             grad_norm,
             frozen_backbone: frozen,
@@ -286,9 +290,9 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         bar.set_message(format!(
             "{} loss {:.3} (action {:.3}, intent {:.3}) lr {lr:.1e} {:.0} samples/s",
             at.phase.name(),
-            values[0],
-            values[1],
-            values[2],
+            values.total,
+            values.action,
+            values.intent,
             record.samples_per_s
         ));
         bar.inc(1);

@@ -82,6 +82,21 @@ pub fn masked_cross_entropy(
     (per_sample * gaze_mask).sum().div(weight)
 }
 
+/// [`masked_cross_entropy`] against target distributions `soft` `[batch, tokens,
+/// classes]` instead of class ids: `-sum_c q_c log p_c` per token, averaged the same way.
+pub fn masked_soft_cross_entropy(
+    logits: Tensor<3>,
+    soft: Tensor<3>,
+    gaze_mask: Tensor<1>,
+) -> Tensor<1> {
+    let [b, _, _] = logits.dims();
+    let log_probs = log_softmax(logits, 2);
+    let per_token = (log_probs * soft).sum_dim(2);
+    let per_sample = per_token.mean_dim(1).reshape([b]).neg();
+    let weight = gaze_mask.clone().sum().clamp_min(1.0);
+    (per_sample * gaze_mask).sum().div(weight)
+}
+
 /// Shared by the heads: the loss of a head with `tokens` tokens, or exactly zero (with the
 /// logits still in the graph) for a head without tokens.
 pub(crate) fn head_loss(
@@ -153,6 +168,73 @@ mod tests {
                 .unwrap()
                 .is_empty()
         );
+    }
+
+    #[test]
+    fn soft_targets_are_gaussians_around_the_label() {
+        let size = ImageSize::new(64, 64).unwrap();
+        let gaze = GazePoint::new(20.7, 41.2);
+        for head in heads() {
+            let tokens = head.encode(gaze, size).unwrap();
+            // sigma 0: exactly the one-hot encoding.
+            let hard = head.soft_targets(gaze, size, 0.0).unwrap();
+            for (row, &t) in hard.iter().zip(&tokens) {
+                assert_eq!(row.iter().sum::<f32>(), 1.0);
+                assert_eq!(row[t as usize], 1.0, "{head:?}");
+            }
+            let soft = head.soft_targets(gaze, size, 2.0).unwrap();
+            assert_eq!(soft.len(), head.tokens_per_intention());
+            for (position, (row, &t)) in soft.iter().zip(&tokens).enumerate() {
+                assert_eq!(row.len(), head.num_classes());
+                assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-5, "{head:?}");
+                // The label's own bin is the most likely, and weight falls with the
+                // decoded point's distance from the label.
+                let best = (0..row.len()).max_by(|&a, &b| row[a].total_cmp(&row[b]));
+                assert_eq!(best, Some(t as usize), "{head:?} token {position}");
+                let distance: Vec<f32> = (0..row.len())
+                    .map(|class| {
+                        let mut probe = tokens.clone();
+                        probe[position] = class as u32;
+                        head.decode(&probe, size).unwrap().distance(gaze)
+                    })
+                    .collect();
+                let mut by_distance: Vec<usize> = (0..row.len()).collect();
+                by_distance.sort_by(|&a, &b| distance[a].total_cmp(&distance[b]));
+                for pair in by_distance.windows(2) {
+                    assert!(row[pair[0]] + 1e-7 >= row[pair[1]], "{head:?}: {pair:?}");
+                }
+            }
+        }
+        // Axis bins of 2 px, sigma 2 px: the neighbour's weight is exp(-(d1^2 - d0^2) / 8).
+        let axis = intention_head(&IntentionHeadConfig::AxisBins { bins: 32 });
+        let at_centre = GazePoint::new(21.0, 41.0); // the centre of x bin 10
+        let row = &axis.soft_targets(at_centre, size, 2.0).unwrap()[0];
+        let ratio = row[11] / row[10];
+        assert!((ratio - (-4.0f32 / 8.0).exp()).abs() < 1e-5, "{ratio}");
+        assert!((row[9] - row[11]).abs() < 1e-7);
+    }
+
+    #[test]
+    fn soft_cross_entropy_with_one_hot_targets_is_the_cross_entropy() {
+        let device = Device::flex();
+        let logits = Tensor::<3>::random(
+            [3, 2, 5],
+            burn::tensor::Distribution::Normal(0.0, 2.0),
+            &device,
+        );
+        let targets = [[1i64, 4], [0, 2], [3, 3]];
+        let mut one_hot = vec![0.0f32; 3 * 2 * 5];
+        for (i, row) in targets.iter().enumerate() {
+            for (k, &t) in row.iter().enumerate() {
+                one_hot[(i * 2 + k) * 5 + t as usize] = 1.0;
+            }
+        }
+        let ids = Tensor::<1, Int>::from_ints(targets.as_flattened(), &device).reshape([3, 2]);
+        let soft = Tensor::<1>::from_floats(one_hot.as_slice(), &device).reshape([3, 2, 5]);
+        let mask = Tensor::<1>::from_floats([1.0, 0.0, 1.0], &device);
+        let hard = masked_cross_entropy(logits.clone(), ids, mask.clone()).into_scalar::<f32>();
+        let smooth = masked_soft_cross_entropy(logits, soft, mask).into_scalar::<f32>();
+        assert!((hard - smooth).abs() < 1e-5, "{hard} vs {smooth}");
     }
 
     #[test]

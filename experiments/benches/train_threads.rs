@@ -69,7 +69,10 @@ fn run(setup: &RunSetup, threads: usize) -> f64 {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
     let threads = args
         .iter()
         .position(|a| a == "threads")

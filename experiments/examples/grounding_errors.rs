@@ -11,6 +11,7 @@ use experiments::evaluation::offline::{held_out_world, predict};
 use experiments::evaluation::report::load_for_eval;
 use experiments::run_setup::RunSetup;
 use vlia_core::config_load::load_config;
+use vlia_core::gaze::nearest_candidate;
 use vlia_sim::human_demo::ClipPhase;
 
 fn main() -> Result<(), String> {
@@ -25,10 +26,12 @@ fn main() -> Result<(), String> {
     let (model, stats) =
         load_for_eval(checkpoint.as_ref(), &setup, &device).map_err(|e| e.to_string())?;
     let mut world = held_out_world(&setup).map_err(|e| e.to_string())?;
-    let predictions = predict(&setup, &model, &stats, &mut world, true, &device)
-        .map_err(|e| e.to_string())?;
+    let predictions =
+        predict(&setup, &model, &stats, &mut world, true, &device).map_err(|e| e.to_string())?;
     let (mut right, mut same_colour, mut same_shape, mut neither, mut plate) = (0, 0, 0, 0, 0);
     let (mut with_same_colour, mut right_with_same_colour) = (0, 0);
+    // The ceiling: how often the recorded label itself is nearest to the named object.
+    let mut label_right = 0;
     for p in predictions
         .iter()
         .filter(|p| p.phase == ClipPhase::Intention && p.sample.gaze.valid)
@@ -36,13 +39,10 @@ fn main() -> Result<(), String> {
         let Some(gaze) = p.gaze else { continue };
         let objects = &world.on_task[p.clip].clip.scene.objects;
         let named = objects[p.named_object].kind;
-        let picked = p
-            .candidates
-            .iter()
-            .enumerate()
-            .filter_map(|(i, c)| c.map(|c| (i, c.distance(gaze))))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(i, _)| i);
+        let picked = nearest_candidate(gaze, &p.candidates);
+        label_right += usize::from(
+            nearest_candidate(p.sample.gaze.point, &p.candidates) == Some(p.named_object),
+        );
         let has_twin = objects
             .iter()
             .enumerate()
@@ -61,12 +61,30 @@ fn main() -> Result<(), String> {
     }
     let total = right + same_colour + same_shape + neither + plate;
     let pct = |n: usize| 100.0 * n as f64 / total.max(1) as f64;
-    println!("{total} held-out intention frames; the predicted point is nearest to:");
-    println!("  the named object                         {:5.1}%", pct(right));
-    println!("  another object of its colour (shape)     {:5.1}%", pct(same_colour));
-    println!("  another object of its shape (colour)     {:5.1}%", pct(same_shape));
-    println!("  an object sharing neither                {:5.1}%", pct(neither));
-    println!("  the plate                                {:5.1}%", pct(plate));
+    println!(
+        "{total} held-out intention frames; the recorded label is nearest to the named object in {:.1}% (the ceiling); the predicted point is nearest to:",
+        pct(label_right)
+    );
+    println!(
+        "  the named object                         {:5.1}%",
+        pct(right)
+    );
+    println!(
+        "  another object of its colour (shape)     {:5.1}%",
+        pct(same_colour)
+    );
+    println!(
+        "  another object of its shape (colour)     {:5.1}%",
+        pct(same_shape)
+    );
+    println!(
+        "  an object sharing neither                {:5.1}%",
+        pct(neither)
+    );
+    println!(
+        "  the plate                                {:5.1}%",
+        pct(plate)
+    );
     println!(
         "  frames whose scene has a same-colour twin: {:.1}% (named object chosen in {right_with_same_colour} of {with_same_colour})",
         pct(with_same_colour)

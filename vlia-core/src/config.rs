@@ -426,6 +426,12 @@ pub struct WorldConfig {
     /// Robot (ALOHA) demonstrations, in distribution only (the paper: 10 robot vs 50 human).
     #[serde(default = "default_robot_demos")]
     pub robot_demos: usize,
+    /// Human clips per scene, each naming another of its objects (1 = every clip has a
+    /// scene of its own). Above 1, the same table is seen with different instructions,
+    /// as a real kitchen is, so a model cannot tell the gaze target from the scene
+    /// alone and must read the instruction. Held-out clips always use 1.
+    #[serde(default = "default_tasks_per_scene")]
+    pub tasks_per_scene: usize,
     /// Range of the first look's length in human clips, seconds (its labels are invalid).
     #[serde(default = "default_first_look")]
     pub first_look_s: [f64; 2],
@@ -450,6 +456,7 @@ impl Default for WorldConfig {
             human_on_task_clips: default_human_on_task(),
             human_wild_clips: default_human_wild(),
             robot_demos: default_robot_demos(),
+            tasks_per_scene: default_tasks_per_scene(),
             first_look_s: default_first_look(),
             eye_hand_latency_s: default_eye_hand_latency(),
             execute_steps: default_execute_steps(),
@@ -472,6 +479,10 @@ fn default_human_wild() -> usize {
 }
 fn default_robot_demos() -> usize {
     10
+}
+
+fn default_tasks_per_scene() -> usize {
+    1
 }
 fn default_first_look() -> [f64; 2] {
     [0.1, 0.2]
@@ -922,6 +933,7 @@ impl WorldConfig {
             );
         }
         c.at_least("execute_steps", self.execute_steps, 1);
+        c.at_least("tasks_per_scene", self.tasks_per_scene, 1);
         // Only meaningful with a valid horizon (a zero horizon is reported on its own).
         c.check(
             model.horizon == 0 || self.execute_steps <= model.horizon,

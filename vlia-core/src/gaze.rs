@@ -116,6 +116,17 @@ pub fn gaze_error_percent(pred: GazePoint, truth: GazePoint, size: ImageSize) ->
     100.0 * pred.distance(truth) / size.diagonal()
 }
 
+/// The index of the point of `candidates` nearest to `point` (None when none is given):
+/// which object a gaze point is taken to look at.
+pub fn nearest_candidate(point: GazePoint, candidates: &[Option<GazePoint>]) -> Option<usize> {
+    candidates
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| c.map(|c| (i, c.distance(point))))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
 /// Mean gaze error over the valid labels of a set.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GazeErrorSummary {
@@ -167,6 +178,28 @@ pub fn summarize_gaze_error(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_nearest_candidate_in_view_is_chosen() {
+        let candidates = [
+            Some(GazePoint::new(10.0, 10.0)),
+            None,
+            Some(GazePoint::new(40.0, 30.0)),
+            Some(GazePoint::new(12.0, 14.0)),
+        ];
+        assert_eq!(
+            nearest_candidate(GazePoint::new(11.0, 13.5), &candidates),
+            Some(3)
+        );
+        assert_eq!(
+            nearest_candidate(GazePoint::new(30.0, 30.0), &candidates),
+            Some(2)
+        );
+        assert_eq!(
+            nearest_candidate(GazePoint::new(30.0, 30.0), &[None, None]),
+            None
+        );
+    }
 
     #[test]
     fn coordinate_systems_round_trip() {

@@ -216,7 +216,22 @@ pub fn generate_clip(
     camera: &PinholeIntrinsics,
     config: &HumanDemoConfig,
 ) -> Result<HumanClip> {
-    let scene = Scene::sample(seed, Split::Id, audience);
+    generate_clip_in(
+        Scene::sample(seed, Split::Id, audience),
+        seed,
+        camera,
+        config,
+    )
+}
+
+/// A clip of `scene` (its named object, its instruction); `seed` draws the hand, the
+/// timing, the head and the eyes.
+pub fn generate_clip_in(
+    scene: Scene,
+    seed: u64,
+    camera: &PinholeIntrinsics,
+    config: &HumanDemoConfig,
+) -> Result<HumanClip> {
     let mut rng = StdRng::seed_from_u64(seed ^ 0x00ba_5ed0_u64.rotate_left(17));
     let target = scene.target_object().position;
     let hand = if target.x > 0.03 || (target.x > -0.03 && rng.random_bool(0.5)) {

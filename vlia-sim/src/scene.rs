@@ -284,6 +284,18 @@ impl Scene {
         &self.objects[self.target]
     }
 
+    /// The same scene naming object `index` instead, phrased as `audience`'s
+    /// instructions are (in the wild: a template drawn by `seed`; otherwise the
+    /// canonical phrasing).
+    pub fn with_target_for(&self, index: usize, audience: Audience, seed: u64) -> Option<Scene> {
+        let mut scene = self.with_target(index)?;
+        if audience == Audience::HumanWild {
+            let mut rng = StdRng::seed_from_u64(seed ^ 0x7a5c_0000);
+            scene.instruction = language::varied(self.task, scene.target_object().kind, &mut rng);
+        }
+        Some(scene)
+    }
+
     /// The same scene with the instruction naming object `index` instead (for
     /// counterfactual tests).
     pub fn with_target(&self, index: usize) -> Option<Scene> {

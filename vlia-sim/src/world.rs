@@ -12,10 +12,10 @@ use vlia_core::{
 use vlia_embodiments::aloha::Aloha;
 
 use crate::eval::{ClosedLoopConfig, project_oracle};
-use crate::human_demo::{HumanClip, HumanDemoConfig, generate_clip};
+use crate::human_demo::{HumanClip, HumanDemoConfig, generate_clip_in};
 use crate::render::Renderer;
 use crate::robot_demo::{RobotDemo, record_robot_demo};
-use crate::scene::Audience;
+use crate::scene::{Audience, Scene, Split};
 use crate::sim::SimConfig;
 
 /// Which demonstrations a sample comes from.
@@ -78,21 +78,34 @@ impl GazeWorld {
         };
         let total = config.human_on_task_clips + config.human_wild_clips + config.robot_demos;
         let mut done = 0;
-        let prepare = |seed: u64, audience: Audience| -> Result<PreparedClip> {
-            let clip = generate_clip(seed, audience, &camera, &demo_config)?;
+        // Clip `i` of a source: scene `i / tasks_per_scene` of its seed range, naming the
+        // scene's `i % tasks_per_scene`-th object (the scene's own target first), with the
+        // hand, timing and eyes of seed `first + i`. One task per scene: clip `i` is
+        // scene `i`, as before `tasks_per_scene` existed.
+        let tasks = config.tasks_per_scene.max(1);
+        let prepare = |first: u64, i: usize, audience: Audience| -> Result<PreparedClip> {
+            let scene = Scene::sample(first + (i / tasks) as u64, Split::Id, audience);
+            let scene = match i % tasks {
+                0 => scene,
+                task => scene
+                    .with_target_for(task % scene.objects.len(), audience, first + i as u64)
+                    .unwrap_or(scene),
+            };
+            let clip = generate_clip_in(scene, first + i as u64, &camera, &demo_config)?;
             let unified = clip.unified()?;
             Ok(PreparedClip { clip, unified })
         };
         let mut on_task = Vec::with_capacity(config.human_on_task_clips);
         for i in 0..config.human_on_task_clips {
-            on_task.push(prepare(config.seed + i as u64, Audience::HumanOnTask)?);
+            on_task.push(prepare(config.seed, i, Audience::HumanOnTask)?);
             done += 1;
             progress(done, total);
         }
         let mut wild = Vec::with_capacity(config.human_wild_clips);
         for i in 0..config.human_wild_clips {
             wild.push(prepare(
-                config.seed + WILD_SEED_OFFSET + i as u64,
+                config.seed + WILD_SEED_OFFSET,
+                i,
                 Audience::HumanWild,
             )?);
             done += 1;

@@ -64,3 +64,59 @@ fn every_source_yields_valid_samples_in_both_robot_layouts() {
             .is_err()
     );
 }
+
+#[test]
+fn scenes_shared_by_several_tasks_name_each_of_their_objects() {
+    let one = |tasks: usize| {
+        GazeWorld::generate(
+            &WorldConfig {
+                human_on_task_clips: 3,
+                human_wild_clips: 6,
+                robot_demos: 1,
+                tasks_per_scene: tasks,
+                ..WorldConfig::default()
+            },
+            |_, _| {},
+        )
+        .unwrap()
+    };
+    let (single, shared) = (one(1), one(3));
+    // Three tasks per scene: clips 0-2 and 3-5 of a source share their scene (objects,
+    // plate, table, light) and each names another object, in the source's phrasing.
+    for clips in [&shared.wild, &shared.on_task] {
+        let scenes: Vec<_> = clips.iter().map(|c| &c.clip.scene).collect();
+        for group in scenes.chunks(3) {
+            let first = group[0];
+            let mut named = Vec::new();
+            for scene in group {
+                assert_eq!(scene.objects, first.objects);
+                assert_eq!((scene.plate, scene.table), (first.plate, first.table));
+                let kind = scene.target_object().kind;
+                assert!(
+                    scene.instruction.contains(&kind.name()),
+                    "{}",
+                    scene.instruction
+                );
+                named.push(scene.target);
+            }
+            let distinct: std::collections::BTreeSet<_> = named.iter().collect();
+            assert_eq!(
+                distinct.len(),
+                group.len().min(first.objects.len()),
+                "{named:?}"
+            );
+        }
+    }
+    assert_ne!(
+        shared.wild[0].clip.scene.objects,
+        shared.wild[3].clip.scene.objects
+    );
+    // Each clip's first task is the scene's own: one task per scene reproduces the
+    // clips of scenes 0, 1, ... exactly.
+    assert_eq!(shared.wild[0].clip, single.wild[0].clip);
+    assert_eq!(shared.wild[3].clip.scene, single.wild[1].clip.scene);
+    assert_ne!(
+        single.wild[0].clip.scene.objects,
+        single.wild[1].clip.scene.objects
+    );
+}

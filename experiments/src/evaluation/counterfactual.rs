@@ -5,6 +5,7 @@
 
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
+use vlia_core::gaze::nearest_candidate;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::{GazePoint, LayoutKind, Policy};
 use vlia_embodiments::aloha::Aloha;
@@ -54,15 +55,6 @@ fn projections(scene: &Scene, renderer: &Renderer) -> Vec<Option<GazePoint>> {
             oracle_intention(&sim, renderer).target
         })
         .collect()
-}
-
-fn nearest(objects: &[Option<GazePoint>], gaze: GazePoint) -> Option<usize> {
-    objects
-        .iter()
-        .enumerate()
-        .filter_map(|(k, p)| p.map(|p| (k, p.distance(gaze))))
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(k, _)| k)
 }
 
 fn predict_gaze(
@@ -116,7 +108,7 @@ pub fn run(
         let gaze_original = predict_gaze(&mut policy, &original, &mut renderer)?;
         let gaze_changed = predict_gaze(&mut policy, &changed, &mut renderer)?;
         cases.push(CounterfactualCase {
-            followed: nearest(&objects, gaze_changed) == Some(other),
+            followed: nearest_candidate(gaze_changed, &objects) == Some(other),
             original,
             changed,
             gaze_original,
@@ -127,7 +119,7 @@ pub fn run(
     let n = cases.len();
     let on_target = cases
         .iter()
-        .filter(|c| nearest(&c.objects, c.gaze_original) == Some(c.original.target))
+        .filter(|c| nearest_candidate(c.gaze_original, &c.objects) == Some(c.original.target))
         .count();
     let summary = CounterfactualSummary {
         followed: Rate::wilson(cases.iter().filter(|c| c.followed).count(), n),

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use vlia_core::action_layout::{
     Fingertip, fingertip_range, wrist_position_range, wrist_rotation_range,
 };
-use vlia_core::gaze::gaze_error_percent;
+use vlia_core::gaze::{gaze_error_percent, nearest_candidate};
 use vlia_core::normalization::DatasetStats;
 use vlia_core::rotation::{Rot6d, geodesic_angle_deg};
 use vlia_core::{Batch, GazePoint, Hand, Sample, UNIFIED_DIM, UnifiedVector};
@@ -92,6 +92,7 @@ pub fn held_out_world(setup: &RunSetup) -> Result<GazeWorld> {
         human_on_task_clips: config.eval.held_out_clips,
         human_wild_clips: 0,
         robot_demos: 0,
+        tasks_per_scene: 1,
         ..config.world.clone()
     };
     Ok(GazeWorld::generate(&world, |_, _| {})?)
@@ -235,7 +236,7 @@ fn phase_gaze(name: &str, predictions: &[&FramePrediction]) -> PhaseGaze {
         nearest_object_pct: mean_of(&|p| p.nearest_object),
         named_object_choice: share(labelled.iter().filter_map(|p| {
             p.gaze
-                .map(|g| chosen_candidate(g, &p.candidates) == Some(p.named_object))
+                .map(|g| nearest_candidate(g, &p.candidates) == Some(p.named_object))
         })),
         choice_chance: mean(
             labelled
@@ -244,16 +245,6 @@ fn phase_gaze(name: &str, predictions: &[&FramePrediction]) -> PhaseGaze {
                 .map(|p| 1.0 / (p.candidates.len() - 1).max(1) as f64),
         ),
     }
-}
-
-/// The index of the candidate nearest to `point` (None when none is in view).
-fn chosen_candidate(point: GazePoint, candidates: &[Option<GazePoint>]) -> Option<usize> {
-    candidates
-        .iter()
-        .enumerate()
-        .filter_map(|(i, c)| c.map(|c| (i, c.distance(point))))
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i)
 }
 
 /// The share of `true`s (None for no values).
@@ -328,28 +319,6 @@ impl OfflineMetrics {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_nearest_candidate_in_view_is_chosen() {
-        let candidates = [
-            Some(GazePoint::new(10.0, 10.0)),
-            None,
-            Some(GazePoint::new(40.0, 30.0)),
-            Some(GazePoint::new(12.0, 14.0)),
-        ];
-        assert_eq!(
-            chosen_candidate(GazePoint::new(11.0, 13.5), &candidates),
-            Some(3)
-        );
-        assert_eq!(
-            chosen_candidate(GazePoint::new(30.0, 30.0), &candidates),
-            Some(2)
-        );
-        assert_eq!(
-            chosen_candidate(GazePoint::new(30.0, 30.0), &[None, None]),
-            None
-        );
-    }
 
     #[test]
     fn shares_and_means_of_nothing_are_none() {

@@ -183,8 +183,9 @@ impl LossShare {
         intent: 1.0,
     };
 
-    /// The share of a shard with `shard` counted elements in a batch with `batch`; a
-    /// loss whose mean clamps an empty count to 1 is scaled consistently.
+    /// The share of a shard from its counted elements (unmasked action values, labelled
+    /// samples) and the batch's. Counts are clamped to 1 as the losses' means clamp
+    /// them, so an empty shard (whose sum is 0) and an empty batch stay consistent.
     pub fn of(shard_action: f64, batch_action: f64, shard_intent: f64, batch_intent: f64) -> Self {
         let ratio = |shard: f64, batch: f64| shard.max(1.0) / batch.max(1.0);
         LossShare {

@@ -26,9 +26,7 @@ const ALOHA_STATE: usize = 14;
 fn checkpoint() -> &'static Path {
     static CHECKPOINT: OnceLock<PathBuf> = OnceLock::new();
     CHECKPOINT.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("vlia-serve-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = common::fresh_dir("serve");
         common::train(
             &dir,
             "serve",

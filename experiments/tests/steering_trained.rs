@@ -15,9 +15,7 @@ const STEPS: usize = 1500;
 
 #[test]
 fn a_trained_expert_moves_toward_the_object_it_is_steered_to() {
-    let dir = std::env::temp_dir().join(format!("vlia-steering-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::fresh_dir("steering");
     common::train(
         &dir,
         "steering",

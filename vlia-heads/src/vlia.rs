@@ -507,11 +507,9 @@ impl Vlia {
             noise,
             time,
         );
-        let (action, intent) = if share == LossShare::WHOLE {
-            (action, intent)
-        } else {
-            (action * share.action, intent * share.intent)
-        };
+        // Scaling by the whole batch's share (1.0) is exact, so one-thread losses and
+        // gradients are unchanged by it.
+        let (action, intent) = (action * share.action, intent * share.intent);
         let total =
             action.clone() * settings.lambda_action + intent.clone() * settings.lambda_intent;
         VliaLoss {

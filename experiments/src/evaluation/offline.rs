@@ -207,19 +207,15 @@ fn phase_gaze(name: &str, predictions: &[&FramePrediction]) -> PhaseGaze {
     let labelled: Vec<&&FramePrediction> =
         predictions.iter().filter(|p| p.sample.gaze.valid).collect();
     let mean_of = |guess: &dyn Fn(&FramePrediction) -> Option<GazePoint>| -> Option<f64> {
-        let errors: Vec<f64> = labelled
-            .iter()
-            .filter_map(|p| {
-                guess(p).map(|g| {
-                    f64::from(gaze_error_percent(
-                        g,
-                        p.sample.gaze.point,
-                        p.sample.image.size(),
-                    ))
-                })
+        mean(labelled.iter().filter_map(|p| {
+            guess(p).map(|g| {
+                f64::from(gaze_error_percent(
+                    g,
+                    p.sample.gaze.point,
+                    p.sample.image.size(),
+                ))
             })
-            .collect();
-        (!errors.is_empty()).then(|| errors.iter().sum::<f64>() / errors.len() as f64)
+        }))
     };
     PhaseGaze {
         phase: name.to_string(),
@@ -252,6 +248,7 @@ fn share(values: impl Iterator<Item = bool>) -> Option<f64> {
     mean(values.map(|v| if v { 1.0 } else { 0.0 }))
 }
 
+/// The mean (None for no values).
 fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
     let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
     (n > 0).then(|| sum / n as f64)

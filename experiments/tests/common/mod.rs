@@ -1,7 +1,15 @@
 //! Shared by the tests that need a trained checkpoint.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+
+/// An empty folder of this test process under the system's temporary folder.
+pub fn fresh_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vlia-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
 
 /// Writes `config` to `dir/<name>.toml` and trains it with the `vlia` binary.
 pub fn train(dir: &Path, name: &str, config: &str) {

@@ -77,7 +77,14 @@ pub fn masked_cross_entropy(
     let picked = log_probs
         .gather(2, targets.reshape([b, t, 1]))
         .reshape([b, t]);
-    let per_sample = picked.mean_dim(1).reshape([b]).neg();
+    masked_negative_mean(picked, gaze_mask)
+}
+
+/// The negated mean over tokens of `log_likelihood` `[batch, tokens]`, averaged over the
+/// samples whose `gaze_mask` is 1 (the reduction both cross-entropies share).
+fn masked_negative_mean(log_likelihood: Tensor<2>, gaze_mask: Tensor<1>) -> Tensor<1> {
+    let [b, _] = log_likelihood.dims();
+    let per_sample = log_likelihood.mean_dim(1).reshape([b]).neg();
     let weight = gaze_mask.clone().sum().clamp_min(1.0);
     (per_sample * gaze_mask).sum().div(weight)
 }
@@ -89,12 +96,10 @@ pub fn masked_soft_cross_entropy(
     soft: Tensor<3>,
     gaze_mask: Tensor<1>,
 ) -> Tensor<1> {
-    let [b, _, _] = logits.dims();
+    let [b, t, _] = logits.dims();
     let log_probs = log_softmax(logits, 2);
-    let per_token = (log_probs * soft).sum_dim(2);
-    let per_sample = per_token.mean_dim(1).reshape([b]).neg();
-    let weight = gaze_mask.clone().sum().clamp_min(1.0);
-    (per_sample * gaze_mask).sum().div(weight)
+    let expected = (log_probs * soft).sum_dim(2).reshape([b, t]);
+    masked_negative_mean(expected, gaze_mask)
 }
 
 /// Shared by the heads: the loss of a head with `tokens` tokens, or exactly zero (with the

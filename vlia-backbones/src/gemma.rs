@@ -10,7 +10,7 @@ use burn::prelude::*;
 use crate::attention::{attend, merge_heads, repeat_kv, split_heads};
 use crate::kv_cache::{KvCache, LayerCache};
 use crate::rms_norm::{GemmaRmsNorm, GemmaRmsNormConfig};
-use crate::rotary::apply_rotary;
+use crate::rotary::Rotary;
 
 /// Sizes of a Gemma decoder.
 #[derive(Config, Debug, PartialEq)]
@@ -101,16 +101,18 @@ pub struct GemmaAttention {
 }
 
 impl GemmaAttention {
-    /// Queries, keys and values of `x` (keys and values before head repetition).
+    /// The rotations of `positions` `[batch, seq]` for this attention's heads.
+    pub fn rotary(&self, positions: Tensor<2, Int>) -> Rotary {
+        Rotary::new(positions, self.head_dim, self.rope_base)
+    }
+
+    /// Queries, keys and values of `x` (keys and values before head repetition), queries
+    /// and keys rotated by `rotary` (of `x`'s positions).
     ///
     /// # Shapes
-    /// - x: `[batch, seq, width]`, positions: `[batch, seq]`
+    /// - x: `[batch, seq, width]`
     /// - output: q `[batch, heads, seq, head_dim]`, k and v `[batch, kv_heads, seq, head_dim]`
-    pub fn qkv(
-        &self,
-        x: Tensor<3>,
-        positions: Tensor<2, Int>,
-    ) -> (Tensor<4>, Tensor<4>, Tensor<4>) {
+    pub fn qkv(&self, x: Tensor<3>, rotary: &Rotary) -> (Tensor<4>, Tensor<4>, Tensor<4>) {
         let q = split_heads(
             self.q_proj.forward(x.clone()),
             self.num_heads,
@@ -122,11 +124,7 @@ impl GemmaAttention {
             self.head_dim,
         );
         let v = split_heads(self.v_proj.forward(x), self.num_kv_heads, self.head_dim);
-        (
-            apply_rotary(q, positions.clone(), self.rope_base),
-            apply_rotary(k, positions, self.rope_base),
-            v,
-        )
+        (rotary.apply(q), rotary.apply(k), v)
     }
 
     /// Attends `q` to `k`, `v` (appended to the cache by the caller) and projects out.
@@ -178,18 +176,18 @@ pub struct GemmaLayer {
 
 impl GemmaLayer {
     /// # Shapes
-    /// - x: `[batch, seq, width]`; positions `[batch, seq]`
+    /// - x: `[batch, seq, width]`; `rotary` of its positions
     /// - mask: `[batch, 1, seq, cached + seq]`
     pub fn forward(
         &self,
         x: Tensor<3>,
-        positions: Tensor<2, Int>,
+        rotary: &Rotary,
         mask: Option<Tensor<4, Bool>>,
         cache: Option<LayerCache>,
     ) -> (Tensor<3>, LayerCache) {
         let (q, k, v) = self
             .attention
-            .qkv(self.input_layernorm.forward(x.clone()), positions);
+            .qkv(self.input_layernorm.forward(x.clone()), rotary);
         let (k, v) = match cache {
             Some(c) => (
                 Tensor::cat(vec![c.keys, k], 2),
@@ -242,8 +240,11 @@ impl Gemma {
             .unwrap_or_default();
         old.resize_with(self.layers.len(), || None);
         let mut layers = Vec::with_capacity(self.layers.len());
+        // Every layer has the same head size and RoPE base: one rotation for all.
+        let rotary = self.layers.first().map(|l| l.attention.rotary(positions));
         for (layer, cached) in self.layers.iter().zip(old) {
-            let (out, c) = layer.forward(x, positions.clone(), mask.clone(), cached);
+            let rotary = rotary.as_ref().expect("a layer exists");
+            let (out, c) = layer.forward(x, rotary, mask.clone(), cached);
             x = out;
             layers.push(c);
         }

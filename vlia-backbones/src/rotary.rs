@@ -6,27 +6,55 @@
 
 use burn::prelude::*;
 
-/// Applies RoPE to `x` at integer `positions`.
+/// The rotation of every position of a forward pass: cos and sin of
+/// `position * base^(-2i/d)`, `[batch, 1, seq, head_dim]`. Computed once per pass and
+/// shared by every layer's queries and keys (recomputing them per layer was ~2.6% of a
+/// 6-block training step, in `sinf`/`cosf` alone).
+#[derive(Clone, Debug)]
+pub struct Rotary {
+    cos: Tensor<4>,
+    sin: Tensor<4>,
+}
+
+impl Rotary {
+    /// The rotations of integer `positions` `[batch, seq]` for heads of `head_dim`
+    /// (even).
+    pub fn new(positions: Tensor<2, Int>, head_dim: usize, base: f64) -> Self {
+        let [b, s] = positions.dims();
+        let (d, half) = (head_dim, head_dim / 2);
+        let device = positions.device();
+        let inv_freq: Vec<f32> = (0..half)
+            .map(|i| (base.powf(-2.0 * i as f64 / d as f64)) as f32)
+            .collect();
+        let inv_freq = Tensor::<1>::from_floats(inv_freq.as_slice(), &device).reshape([1, 1, half]);
+        let angles = positions.float().reshape([b, s, 1]).mul(inv_freq); // [b, s, half]
+        let angles = Tensor::cat(vec![angles.clone(), angles], 2).reshape([b, 1, s, d]);
+        Rotary {
+            cos: angles.clone().cos(),
+            sin: angles.sin(),
+        }
+    }
+
+    /// Rotates `x` `[batch, heads, seq, head_dim]`.
+    pub fn apply(&self, x: Tensor<4>) -> Tensor<4> {
+        let half = x.dims()[3] / 2;
+        let x1 = x.clone().narrow(3, 0, half);
+        let x2 = x.clone().narrow(3, half, half);
+        let rotated = Tensor::cat(vec![x2.neg(), x1], 3);
+        x.mul(self.cos.clone()) + rotated.mul(self.sin.clone())
+    }
+}
+
+/// Applies RoPE to `x` at integer `positions` (one-off; a forward pass builds one
+/// [`Rotary`] for all its layers).
 ///
 /// # Shapes
 /// - x: `[batch, heads, seq, head_dim]` (head_dim even)
 /// - positions: `[batch, seq]`
 /// - output: like `x`
 pub fn apply_rotary(x: Tensor<4>, positions: Tensor<2, Int>, base: f64) -> Tensor<4> {
-    let [b, _h, s, d] = x.dims();
-    let half = d / 2;
-    let device = x.device();
-    let inv_freq: Vec<f32> = (0..half)
-        .map(|i| (base.powf(-2.0 * i as f64 / d as f64)) as f32)
-        .collect();
-    let inv_freq = Tensor::<1>::from_floats(inv_freq.as_slice(), &device).reshape([1, 1, half]);
-    let angles = positions.float().reshape([b, s, 1]).mul(inv_freq); // [b, s, half]
-    let angles = Tensor::cat(vec![angles.clone(), angles], 2).reshape([b, 1, s, d]);
-    let (cos, sin) = (angles.clone().cos(), angles.sin());
-    let x1 = x.clone().narrow(3, 0, half);
-    let x2 = x.clone().narrow(3, half, half);
-    let rotated = Tensor::cat(vec![x2.neg(), x1], 3);
-    x.mul(cos) + rotated.mul(sin)
+    let d = x.dims()[3];
+    Rotary::new(positions, d, base).apply(x)
 }
 
 #[cfg(test)]

@@ -176,11 +176,16 @@ impl FlowExpert {
             self.time_in.forward(Tensor::cat(vec![actions, time], 2)),
         ));
         let mut x = Tensor::cat(vec![state_token, fused + body], 1);
+        // Every layer has the same head size and RoPE base: one rotation for all.
+        let rotary = self
+            .layers
+            .first()
+            .map(|l| l.attention.rotary(context.positions.clone()));
         for (layer, cached) in self.layers.iter().zip(&context.cache.layers) {
-            let (q, k, v) = layer.attention.qkv(
-                layer.input_layernorm.forward(x.clone()),
-                context.positions.clone(),
-            );
+            let rotary = rotary.as_ref().expect("a layer exists");
+            let (q, k, v) = layer
+                .attention
+                .qkv(layer.input_layernorm.forward(x.clone()), rotary);
             let keys = Tensor::cat(vec![cached.keys.clone(), k], 2);
             let values = Tensor::cat(vec![cached.values.clone(), v], 2);
             x = x.clone()

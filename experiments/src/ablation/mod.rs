@@ -6,6 +6,7 @@ pub mod config;
 pub mod plan;
 pub mod results;
 pub mod runner;
+pub mod scheduler;
 
 pub use config::{AblationConfig, Variant};
 pub use runner::{AblationOptions, AblationOutcome, run};

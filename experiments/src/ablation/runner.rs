@@ -1,13 +1,13 @@
 //! Executes an ablation plan: pre-trainings, post-trainings (reused when their folder
 //! already holds the finished run of the same config, resumed when it holds part of it),
-//! then every variant's evaluation on the same seeded trials, then the results page.
-//! Independent runs of a stage go to `jobs` worker threads (Burn's CPU backend uses one
-//! core per run), and every run depends only on its own config and seed, so the results
-//! do not depend on `jobs`.
+//! every variant's evaluation on the same seeded trials, then the results page. The
+//! tasks go to `jobs` worker threads (Burn's CPU backend uses one core per run unless
+//! `threads` says otherwise), each as soon as the tasks it needs are done
+//! (`ablation::scheduler`); every run depends only on its own config and seed, so the
+//! results do not depend on `jobs`.
 
 use std::path::PathBuf;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 use burn::prelude::*;
@@ -18,6 +18,7 @@ use vlia_heads::vlia::Vlia;
 use crate::ablation::config::{AblationConfig, slug};
 use crate::ablation::plan::{TrainJob, VariantPlan, plan};
 use crate::ablation::results::{self, JobTiming, VariantResult, VariantSummary};
+use crate::ablation::scheduler::run_tasks;
 use crate::error::{ExperimentError, Result};
 use crate::evaluation::closed_loop::TABLE_SPLITS;
 use crate::evaluation::report::eval_weights;
@@ -54,56 +55,19 @@ pub struct AblationOutcome {
     pub wall_seconds: f64,
 }
 
+/// What a task of the ablation produced (shared with the tasks that depend on it).
+#[derive(Clone)]
+enum TaskOutput {
+    Trained(Arc<Trained>),
+    Evaluated(Arc<VariantResult>),
+}
+
 /// A finished training's weights for evaluation (EMA when kept and asked for).
 struct Trained {
     model: Vlia,
     stats: DatasetStats,
     checkpoint: PathBuf,
     timing: JobTiming,
-}
-
-/// Runs `work(i)` for every `i < n` on up to `jobs` threads; results in index order, the
-/// first error (by index) returned.
-fn parallel<T: Send>(
-    n: usize,
-    jobs: usize,
-    work: &(dyn Fn(usize) -> Result<T> + Sync),
-) -> Result<Vec<T>> {
-    let next = AtomicUsize::new(0);
-    let slots: Mutex<Vec<Option<Result<T>>>> = Mutex::new((0..n).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..jobs.clamp(1, n.max(1)) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    if i >= n {
-                        break;
-                    }
-                    let result = work(i);
-                    let failed = result.is_err();
-                    slots.lock().unwrap_or_else(|p| p.into_inner())[i] = Some(result);
-                    if failed {
-                        // Stop handing out work; runs already started finish.
-                        next.store(n, Ordering::SeqCst);
-                    }
-                }
-            });
-        }
-    });
-    let slots = slots.into_inner().unwrap_or_else(|p| p.into_inner());
-    let mut out = Vec::with_capacity(n);
-    for slot in slots {
-        match slot {
-            Some(Ok(v)) => out.push(v),
-            Some(Err(e)) => return Err(e),
-            None => {
-                return Err(ExperimentError::Invalid(
-                    "a run was not started because an earlier one failed".into(),
-                ));
-            }
-        }
-    }
-    Ok(out)
 }
 
 fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Result<Trained> {
@@ -167,26 +131,6 @@ fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Re
             steps: total,
             seconds: Some(started.elapsed().as_secs_f64()),
         },
-    })
-}
-
-fn run_stage(
-    name: &str,
-    jobs: &[TrainJob],
-    registry: &Registry,
-    options: &AblationOptions,
-) -> Result<Vec<Trained>> {
-    for (i, job) in jobs.iter().enumerate() {
-        options.progress.say(&format!(
-            "[{name} {}/{}] {} for {}",
-            i + 1,
-            jobs.len(),
-            job.dir.display(),
-            job.used_by.join(", ")
-        ));
-    }
-    parallel(jobs.len(), options.jobs, &|i| {
-        run_job(&jobs[i], registry, options)
     })
 }
 
@@ -254,26 +198,67 @@ pub fn run(options: &AblationOptions, registry: &Registry) -> Result<AblationOut
         options.jobs.max(1),
         root.display()
     ));
-    let pretrained = run_stage("pre-training", &plan.pretrains, registry, options)?;
-    let trained = run_stage("post-training", &plan.posttrains, registry, options)?;
-    options
-        .progress
-        .say(&format!("[evaluation] {} variants", plan.variants.len()));
-    let rows = parallel(plan.variants.len(), options.jobs, &|i| {
-        let variant = &plan.variants[i];
-        evaluate_variant(
-            variant,
-            &trained[variant.posttrain],
-            &root,
-            registry,
-            options,
-        )
+    for (stage, jobs) in [
+        ("pre-training", &plan.pretrains),
+        ("post-training", &plan.posttrains),
+    ] {
+        for (i, job) in jobs.iter().enumerate() {
+            options.progress.say(&format!(
+                "[{stage} {}/{}] {} for {}",
+                i + 1,
+                jobs.len(),
+                job.dir.display(),
+                job.used_by.join(", ")
+            ));
+        }
+    }
+    // One task list: pre-trainings, post-trainings, then evaluations, each started as
+    // soon as what it needs is done.
+    let (n_pre, n_post) = (plan.pretrains.len(), plan.posttrains.len());
+    let mut after: Vec<Vec<usize>> = vec![Vec::new(); n_pre + n_post];
+    for v in &plan.variants {
+        if let Some(p) = v.pretrain {
+            let deps = &mut after[n_pre + v.posttrain];
+            if !deps.contains(&p) {
+                deps.push(p);
+            }
+        }
+    }
+    after.extend(plan.variants.iter().map(|v| vec![n_pre + v.posttrain]));
+    let outputs = run_tasks(&after, options.jobs, &|i, inputs: Vec<TaskOutput>| {
+        if i < n_pre {
+            return Ok(TaskOutput::Trained(Arc::new(run_job(
+                &plan.pretrains[i],
+                registry,
+                options,
+            )?)));
+        }
+        if i < n_pre + n_post {
+            return Ok(TaskOutput::Trained(Arc::new(run_job(
+                &plan.posttrains[i - n_pre],
+                registry,
+                options,
+            )?)));
+        }
+        let variant = &plan.variants[i - n_pre - n_post];
+        let [TaskOutput::Trained(weights)] = inputs.as_slice() else {
+            unreachable!("an evaluation depends on exactly its post-training");
+        };
+        options
+            .progress
+            .say(&format!("[evaluation] {}", variant.name));
+        Ok(TaskOutput::Evaluated(Arc::new(evaluate_variant(
+            variant, weights, &root, registry, options,
+        )?)))
     })?;
-    let timing: Vec<JobTiming> = pretrained
-        .iter()
-        .chain(&trained)
-        .map(|t| t.timing.clone())
-        .collect();
+    let mut timing = Vec::new();
+    let mut rows = Vec::new();
+    for output in outputs {
+        match output {
+            TaskOutput::Trained(t) => timing.push(t.timing.clone()),
+            TaskOutput::Evaluated(r) => rows.push(Arc::unwrap_or_clone(r)),
+        }
+    }
     let wall_seconds = started.elapsed().as_secs_f64();
     let (results_md, results_json) = results::write(
         &root,

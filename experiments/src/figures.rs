@@ -44,8 +44,8 @@ fn plot_error(path: &Path) -> impl Fn(String) -> ExperimentError + '_ {
     move |e| ExperimentError::file(path, format!("cannot draw the chart: {e}"))
 }
 
-/// Total, action and intention losses against the step, with the start of post-training
-/// marked.
+/// Total, action and intention losses against the step, with the starts of pre- and
+/// post-training marked (grounding has no action loss: it shows as 0).
 pub fn loss_curve(records: &[StepRecord], path: &Path) -> Result<()> {
     register_font();
     let err = plot_error(path);
@@ -105,24 +105,36 @@ pub fn loss_curve(records: &[StepRecord], path: &Path) -> Result<()> {
                 PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
             });
     }
-    if let Some(first_post) = records
-        .iter()
-        .find(|r| r.phase == Phase::Posttrain)
-        .filter(|r| r.step > 0)
-    {
-        let x = first_post.step;
+    let phase_starts = [
+        (
+            Phase::Pretrain,
+            "pre-training starts",
+            RGBColor(200, 120, 0),
+        ),
+        (
+            Phase::Posttrain,
+            "post-training starts",
+            RGBColor(0, 150, 0),
+        ),
+    ];
+    for (phase, label, colour) in phase_starts {
+        let Some(first) = records
+            .iter()
+            .find(|r| r.phase == phase)
+            .filter(|r| r.step > 0)
+        else {
+            continue;
+        };
+        let x = first.step;
         chart
             .draw_series(std::iter::once(PathElement::new(
                 vec![(x, lo), (x, hi * 1.05)],
-                RGBColor(0, 150, 0).stroke_width(2),
+                colour.stroke_width(2),
             )))
             .map_err(|e| err(e.to_string()))?
-            .label("post-training starts")
-            .legend(|(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 20, y)],
-                    RGBColor(0, 150, 0).stroke_width(2),
-                )
+            .label(label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
             });
     }
     draw_legend(&mut chart, SeriesLabelPosition::LowerLeft, 14).map_err(&err)?;

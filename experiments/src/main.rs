@@ -53,8 +53,9 @@ enum Command {
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
     },
-    /// Train a config: pre-training on human clips (`train.pretrain_steps`), then
-    /// post-training on robot + human data (`train.steps`), with checkpoints under
+    /// Train a config: grounding on human gaze (`train.grounding_steps`), pre-training on
+    /// human clips (`train.pretrain_steps`), then post-training on robot + human data
+    /// (`train.steps`), with checkpoints under
     /// `<run.output_dir>/<run.name>/`.
     Train {
         /// Experiment TOML file.

@@ -18,6 +18,7 @@ use vlia_heads::vlia::{Vlia, VliaConfig, VliaSettings};
 use vlia_sim::world::GazeWorld;
 
 use crate::error::{ExperimentError, Result};
+use crate::training::phase::Phase;
 
 /// The embodiments GazeWorld's data uses.
 const HUMAN: &str = vlia_embodiments::human_hands::NAME;
@@ -66,11 +67,17 @@ impl RunSetup {
         })
     }
 
-    /// The settings of a training phase: pre-training may weigh the intention loss
-    /// differently (`train.pretrain_lambda_intent`).
-    pub fn settings_for(&self, phase: crate::training::phase::Phase) -> VliaSettings {
+    /// The settings of a training phase: grounding trains the intention alone (weight 1,
+    /// no action loss); pre-training may weigh the intention loss differently
+    /// (`train.pretrain_lambda_intent`).
+    pub fn settings_for(&self, phase: Phase) -> VliaSettings {
         match (phase, self.config.train.pretrain_lambda_intent) {
-            (crate::training::phase::Phase::Pretrain, Some(lambda_intent)) => VliaSettings {
+            (Phase::Grounding, _) => VliaSettings {
+                lambda_action: 0.0,
+                lambda_intent: 1.0,
+                ..self.settings
+            },
+            (Phase::Pretrain, Some(lambda_intent)) => VliaSettings {
                 lambda_intent,
                 ..self.settings
             },

@@ -102,6 +102,10 @@ fn bad_configs_fail_naming_key_and_line() {
             "no_robot_demos.toml",
             vec![":9:1: `world.robot_demos`", "data.human_fraction = 1.0"],
         ),
+        (
+            "grounding_without_intention.toml",
+            vec!["`train.grounding_steps`", "set train.grounding_steps = 0"],
+        ),
     ];
     for (file, expected) in cases {
         let path = format!("experiments/configs/invalid/{file}");

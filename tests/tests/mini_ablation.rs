@@ -13,6 +13,7 @@ use experiments::run_setup::ProgressOutput;
 const MINI_PRESET: &str = r#"
 [presets.mini]
 model.horizon = 8
+train.grounding_steps = 2
 train.pretrain_steps = 3
 train.steps = 3
 train.batch_size = 4
@@ -118,6 +119,15 @@ fn the_shipped_ablation_runs_in_miniature() {
         .filter(|t| t["dir"].as_str().unwrap().contains("pretrain-"))
         .count();
     assert_eq!((pretrainings, trainings.len()), (2, 8));
+    // The pre-training of ours grounds first (2 + 3 steps); pi0-like has nothing to
+    // ground (3 steps).
+    let mut pretrain_steps: Vec<u64> = trainings
+        .iter()
+        .filter(|t| t["dir"].as_str().unwrap().contains("pretrain-"))
+        .map(|t| t["steps"].as_u64().unwrap())
+        .collect();
+    pretrain_steps.sort();
+    assert_eq!(pretrain_steps, [3, 5]);
     let ours = &outcome.rows[0];
     assert_eq!(ours.checkpoint, outcome.rows[1].checkpoint);
     let oracle = outcome

@@ -1,5 +1,6 @@
-//! Resuming a training continues it exactly: a run interrupted twice (once inside
-//! pre-training, with optimiser state in the checkpoint, once inside post-training) and
+//! Resuming a training continues it exactly: a run of all three phases (grounding,
+//! pre-training, post-training) interrupted twice (once inside pre-training, with
+//! optimiser state in the checkpoint, once inside post-training) and
 //! resumed ends with the same metrics and bit-identical weights, EMA included, as an
 //! uninterrupted run of the same config on the same device and thread count. Two
 //! data-parallel threads train the same model as one, up to floating-point rounding.
@@ -31,6 +32,7 @@ contrast = [0.8, 1.2]
 saturation = [0.8, 1.2]
 
 [train]
+grounding_steps = 3
 pretrain_steps = 6
 steps = 6
 batch_size = 4
@@ -101,19 +103,34 @@ fn interrupted_and_resumed(threads: usize) {
     let (whole, pieces) = (root.path().join("whole"), root.path().join("pieces"));
 
     let uninterrupted = train(&setup, &options(&whole, false, None, threads)).unwrap();
-    assert_eq!(uninterrupted.steps_done, 12);
+    assert_eq!(uninterrupted.steps_done, 15);
 
     let first = train(&setup, &options(&pieces, false, Some(5), threads)).unwrap();
     assert_eq!(first.steps_done, 5);
     // Starting again without --resume must refuse rather than overwrite the run.
     assert!(train(&setup, &options(&pieces, false, None, threads)).is_err());
-    let second = train(&setup, &options(&pieces, true, Some(9), threads)).unwrap();
-    assert_eq!(second.steps_done, 9);
+    let second = train(&setup, &options(&pieces, true, Some(11), threads)).unwrap();
+    assert_eq!(second.steps_done, 11);
     let resumed = train(&setup, &options(&pieces, true, None, threads)).unwrap();
-    assert_eq!(resumed.steps_done, 12);
+    assert_eq!(resumed.steps_done, 15);
 
     let (a, b) = (metrics(&whole), metrics(&pieces));
-    assert_eq!(a.len(), 12);
+    assert_eq!(a.len(), 15);
+    // Grounding trains the intention alone; the frozen-backbone warm-up starts with the
+    // first phase that trains actions.
+    let phases: Vec<(&str, bool, bool)> = a
+        .iter()
+        .map(|r| (r.phase.name(), r.action_loss == 0.0, r.frozen_backbone))
+        .collect();
+    let expected: Vec<(&str, bool, bool)> = (0..15)
+        .map(|s| match s {
+            0..3 => ("grounding", true, false),
+            3..5 => ("pretrain", false, true),
+            5..9 => ("pretrain", false, false),
+            _ => ("posttrain", false, false),
+        })
+        .collect();
+    assert_eq!(phases, expected);
     assert_eq!(a, b, "metrics of the resumed run differ");
     let (wa, wb) = (
         weights(&uninterrupted.checkpoint),
@@ -140,7 +157,7 @@ fn interrupted_and_resumed(threads: usize) {
     kept.sort();
     assert_eq!(
         kept,
-        ["step_0000006.safetensors", "step_0000012.safetensors"]
+        ["step_0000009.safetensors", "step_0000015.safetensors"]
     );
     assert!(whole.join("loss_curve.png").exists());
 }
@@ -185,13 +202,13 @@ fn two_threads_train_the_same_model_as_one() {
     // Losses: each step's batch, draws and weights are the same; only the order of
     // floating-point sums differs (two shards' partial sums, then their sum).
     let (ma, mb) = (metrics(&one), metrics(&two));
-    assert_eq!(ma.len(), 12);
+    assert_eq!(ma.len(), 15);
     let mut worst_loss = 0.0f32;
     for (x, y) in ma.iter().zip(&mb) {
         let relative = (x.loss - y.loss).abs() / x.loss.abs().max(1e-6);
         worst_loss = worst_loss.max(relative);
     }
-    // Weights after 12 AdamW steps with clipping and the EMA.
+    // Weights after 15 AdamW steps with clipping and the EMA.
     let (wa, wb) = (weights(&a.checkpoint), weights(&b.checkpoint));
     assert_eq!(wa.len(), wb.len());
     let mut worst_weight = 0.0f32;

@@ -286,13 +286,21 @@ impl Default for DataConfig {
     }
 }
 
-/// `[train]`: optimisation. A run is up to two phases: pre-training on in-the-wild human
-/// clips (`pretrain_steps`, 0 = none), then post-training on robot and on-task human
-/// samples mixed by `data.human_fraction` (`steps`). Each phase has its own warm-up and
-/// cosine decay and starts with a fresh optimiser, as the paper trains them separately.
+/// `[train]`: optimisation. A run is up to three phases: grounding (`grounding_steps`,
+/// 0 = none: the intention loss alone, on the intention frames of the in-the-wild clips),
+/// pre-training on in-the-wild human clips (`pretrain_steps`, 0 = none), then
+/// post-training on robot and on-task human samples mixed by `data.human_fraction`
+/// (`steps`). Each phase has its own warm-up and cosine decay and starts with a fresh
+/// optimiser, as the paper trains them separately.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
+    /// Gaze-first steps before pre-training: only the intention loss (weight 1, the action
+    /// expert not run), only on the intention frames of the in-the-wild clips (eyes on
+    /// the named object, hand at rest). Under the joint loss a deep decoder stays on the
+    /// "look at the plate" plateau for thousands of steps (docs/NOTES.md, session 7).
+    #[serde(default)]
+    pub grounding_steps: usize,
     /// Pre-training steps on in-the-wild human data (0 = no pre-training).
     #[serde(default)]
     pub pretrain_steps: usize,
@@ -318,8 +326,10 @@ pub struct TrainConfig {
     /// Decay of an exponential moving average of the weights; absent = no EMA.
     #[serde(default)]
     pub ema_decay: Option<f64>,
-    /// Steps at the start of the first phase with the vision tower and VLM (intention
-    /// head included) frozen, so that only the action expert trains (the paper's warm-up).
+    /// Steps at the start of the first phase that trains actions (pre-training, else
+    /// post-training; grounding comes before them) with the vision tower and VLM
+    /// (intention head included) frozen, so that only the action expert trains (the
+    /// paper's warm-up).
     #[serde(default)]
     pub frozen_backbone_steps: usize,
     /// Write a checkpoint every this many steps (and always at the end of a phase).
@@ -343,6 +353,7 @@ impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
             pretrain_lambda_intent: None,
+            grounding_steps: 0,
             pretrain_steps: 0,
             steps: default_steps(),
             batch_size: default_batch_size(),
@@ -632,13 +643,17 @@ impl ExperimentConfig {
             problems,
         };
         let (w, f) = (&self.world, self.data.human_fraction);
-        if self.train.pretrain_steps > 0 {
-            c.check(w.human_wild_clips > 0, "human_wild_clips", || {
-                format!(
-                    "pre-training (train.pretrain_steps = {}) learns from in-the-wild clips: set at least 1, got 0",
-                    self.train.pretrain_steps
-                )
-            });
+        for (key, steps) in [
+            ("grounding_steps", self.train.grounding_steps),
+            ("pretrain_steps", self.train.pretrain_steps),
+        ] {
+            if steps > 0 {
+                c.check(w.human_wild_clips > 0, "human_wild_clips", || {
+                    format!(
+                        "train.{key} = {steps} learns from in-the-wild clips: set at least 1, got 0"
+                    )
+                });
+            }
         }
         if self.train.steps > 0 {
             c.check(f >= 1.0 || w.robot_demos > 0, "robot_demos", || {
@@ -653,6 +668,21 @@ impl ExperimentConfig {
                 )
             });
         }
+        let mut c = Checker {
+            prefix: "train",
+            problems: c.problems,
+        };
+        c.check(
+            self.train.grounding_steps == 0
+                || self.model.intention_head != IntentionHeadConfig::None,
+            "grounding_steps",
+            || {
+                format!(
+                    "grounding trains the intention tokens, and model.intention_head.kind = \"none\" has none: set train.grounding_steps = 0, got {}",
+                    self.train.grounding_steps
+                )
+            },
+        );
     }
 }
 
@@ -817,6 +847,7 @@ impl TrainConfig {
     /// The phases that run, in order, with their step counts.
     pub fn phase_steps(&self) -> Vec<(&'static str, usize)> {
         [
+            ("grounding_steps", self.grounding_steps),
             ("pretrain_steps", self.pretrain_steps),
             ("steps", self.steps),
         ]
@@ -834,6 +865,13 @@ impl TrainConfig {
         c.check(!phases.is_empty(), "steps", || {
             "a run needs steps: set train.steps and/or train.pretrain_steps above 0".into()
         });
+        c.check(
+            self.grounding_steps == 0 || self.pretrain_steps + self.steps > 0,
+            "grounding_steps",
+            || {
+                "grounding only prepares the intention for the phases that train actions: set train.pretrain_steps or train.steps above 0".into()
+            },
+        );
         c.at_least("batch_size", self.batch_size, 1);
         if let Some(l) = self.pretrain_lambda_intent {
             c.in_range("pretrain_lambda_intent", l, 0.0, 1e6);
@@ -859,13 +897,13 @@ impl TrainConfig {
                 )
             });
         }
-        if let Some((key, n)) = phases.first() {
+        if let Some((key, n)) = phases.iter().find(|(key, _)| *key != "grounding_steps") {
             c.check(
                 self.frozen_backbone_steps <= *n,
                 "frozen_backbone_steps",
                 || {
                     format!(
-                        "must not exceed the first phase, train.{key} ({n}), got {}",
+                        "must not exceed the first phase that trains actions, train.{key} ({n}), got {}",
                         self.frozen_backbone_steps
                     )
                 },

@@ -318,11 +318,14 @@ impl Vlia {
 
     /// Decodes the intention tokens after the prefix. `choose(step, logits)` picks each
     /// step's tokens from its logits `[B, classes]`. Returns the logits `[B, K, classes]`,
-    /// the chosen tokens and the cache over prefix + intention.
+    /// the chosen tokens and the cache over prefix + intention; with `feed_last` false the
+    /// last token is not fed (its keys and values are only for the expert), and the cache
+    /// ends before it.
     fn intention(
         &self,
         mut cache: KvCache,
         valid: &[Vec<bool>],
+        feed_last: bool,
         mut choose: impl FnMut(usize, Tensor<2>) -> Vec<u32>,
     ) -> (Option<Tensor<3>>, Vec<Vec<u32>>, KvCache) {
         let b = valid.len();
@@ -341,6 +344,9 @@ impl Vlia {
         let mut logits = Vec::with_capacity(k);
         let mut tokens = vec![Vec::with_capacity(k); b];
         for step in 0..=k {
+            if step == k && !feed_last {
+                break;
+            }
             let (hidden, next) = self.step(input, p + step, cache, valid);
             cache = next;
             if step == k {
@@ -412,6 +418,27 @@ impl Vlia {
         }
     }
 
+    /// A copy of the model for one data-parallel shard of a training step: fresh autodiff
+    /// leaves over the same weights (`Module::fork`) for the modules that `settings`' loss
+    /// trains; the expert is shared unforked when the action loss has no weight. Burn's
+    /// fork records a `to_device` node on each parameter, and on a parameter that never
+    /// takes part in a backward pass (the expert's, in grounding) these nodes pile up:
+    /// each grounding step was slower than the last (123 down to 44 samples/s over 500
+    /// steps on two threads, docs/NOTES.md, session 8).
+    pub fn fork_for_loss(&self, settings: &VliaSettings, device: &Device) -> Vlia {
+        if settings.lambda_action != 0.0 {
+            return self.clone().fork(device);
+        }
+        Vlia {
+            vlm: self.vlm.clone().fork(device),
+            intention_start: self.intention_start.clone().fork(device),
+            intention_embed: self.intention_embed.clone().fork(device),
+            intention_classifier: self.intention_classifier.clone().fork(device),
+            expert: self.expert.clone(),
+            intention_tokens: self.intention_tokens,
+        }
+    }
+
     /// The training losses. Noise, flow times and intention dropout are drawn from `rng`.
     pub fn loss(
         &self,
@@ -440,7 +467,12 @@ impl Vlia {
         let b = inputs.text_valid.len();
         let (cache, valid) = self.prefix(inputs);
         let p = cache.len();
-        let (logits, _, cache) = self.intention(cache, &valid, |step, logits| {
+        // An action loss without weight has no gradient: the expert is not run
+        // (grounding), and nothing is computed for it alone. Burn's autodiff keeps the
+        // graph of results that no loss uses, so computing them would make each step
+        // slower than the last (docs/NOTES.md, session 8).
+        let needs_expert = settings.lambda_action != 0.0;
+        let (logits, _, cache) = self.intention(cache, &valid, needs_expert, |step, logits| {
             let predicted: Vec<u32> = argmax_rows(logits);
             (0..b)
                 .map(|i| match &targets.given[i] {
@@ -477,6 +509,14 @@ impl Vlia {
             }
             None => Tensor::<1>::zeros([1], &device),
         };
+        if !needs_expert {
+            let intent = intent * share.intent;
+            return VliaLoss {
+                action: Tensor::<1>::zeros([1], &device),
+                total: intent.clone() * settings.lambda_intent,
+                intent,
+            };
+        }
         // Which samples' experts see the intention tokens.
         let use_intention: Vec<bool> = (0..b)
             .map(|i| {
@@ -543,7 +583,7 @@ impl Vlia {
         let (cache, intention, intention_probs, context_valid) = if cot && self.intention_tokens > 0
         {
             let (logits, tokens, cache) =
-                self.intention(cache, &valid, |step, logits| match choice {
+                self.intention(cache, &valid, true, |step, logits| match choice {
                     IntentionChoice::Sample { temperature } if *temperature > 0.0 => {
                         sample_rows(logits, *temperature, rng)
                     }

@@ -1,6 +1,7 @@
 //! The composed model on the `tiny` preset: the cached CoT inference path equals one
-//! uncached forward pass, masks cut gradients exactly where they should, and the model
-//! overfits a batch.
+//! uncached forward pass, masks cut gradients exactly where they should, a loss without
+//! action weight (grounding) skips the expert and nothing else, and the model overfits a
+//! batch.
 
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
@@ -260,6 +261,65 @@ fn masks_cut_gradients_and_values_exactly() {
         .intent
         .into_scalar::<f32>();
     assert_ne!(a, c);
+}
+
+/// The gradients of `model`'s intention classifier and of its expert's action output
+/// projection (`None` where there is none).
+fn probe_grads(model: &Vlia, grads: &GradientsParams) -> (Vec<f32>, Option<Vec<f32>>) {
+    let classifier = grads
+        .get::<2>(model.intention_classifier.weight.id)
+        .expect("the intention classifier always has a gradient")
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let expert = grads
+        .get::<2>(model.expert.action_out.weight.id)
+        .map(|g| g.into_data().try_to_vec::<f32>().unwrap());
+    (classifier, expert)
+}
+
+#[test]
+fn a_loss_without_action_weight_skips_the_expert_only() {
+    let device = Device::flex().autodiff();
+    let model: Vlia = config().init(&device).unwrap();
+    let (inputs, targets) = batch(&device, 4);
+    let grounding = VliaSettings {
+        lambda_action: 0.0,
+        lambda_intent: 1.0,
+        ..settings()
+    };
+    let weighted = VliaSettings {
+        lambda_action: 1.0,
+        lambda_intent: 1.0,
+        ..settings()
+    };
+    let skipped = model.loss(&inputs, &targets, &grounding, &mut StdRng::seed_from_u64(5));
+    let full = model.loss(&inputs, &targets, &weighted, &mut StdRng::seed_from_u64(5));
+    let (intent_skipped, intent_full) = (
+        skipped.intent.clone().into_scalar::<f32>(),
+        full.intent.clone().into_scalar::<f32>(),
+    );
+    assert_eq!(intent_skipped, intent_full);
+    assert_eq!(skipped.action.clone().into_scalar::<f32>(), 0.0);
+    assert_eq!(skipped.total.clone().into_scalar::<f32>(), intent_skipped);
+    // The intention's gradients are those of the intention loss alone; the expert gets
+    // none.
+    let g_skipped = GradientsParams::from_grads(skipped.total.backward(), &model);
+    let g_intent = GradientsParams::from_grads(full.intent.backward(), &model);
+    let (classifier_skipped, expert_skipped) = probe_grads(&model, &g_skipped);
+    let (classifier_intent, _) = probe_grads(&model, &g_intent);
+    assert_eq!(expert_skipped, None);
+    let worst = classifier_skipped
+        .iter()
+        .zip(&classifier_intent)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-6, "classifier gradients differ by {worst:e}");
+    assert!(classifier_skipped.iter().any(|&g| g != 0.0));
+    // A data-parallel replica for such a loss computes the same loss.
+    let replica = model.fork_for_loss(&grounding, &device);
+    let loss = replica.loss(&inputs, &targets, &grounding, &mut StdRng::seed_from_u64(5));
+    assert_eq!(loss.intent.into_scalar::<f32>(), intent_skipped);
 }
 
 #[test]

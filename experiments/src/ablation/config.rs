@@ -151,11 +151,14 @@ impl AblationConfig {
             run.insert("name".into(), toml::Value::String(slug(&variant.name)));
         }
         if !variant.pretrain {
-            // A variant without pre-training: the preset's pre-training steps do not apply.
+            // A variant without pre-training: the preset's grounding and pre-training
+            // steps do not apply.
             let train = table
                 .entry("train")
                 .or_insert_with(|| toml::Value::Table(toml::Table::new()));
             if let toml::Value::Table(t) = train {
+                // Grounding is pre-training on human gaze too.
+                t.insert("grounding_steps".into(), toml::Value::Integer(0));
                 t.insert("pretrain_steps".into(), toml::Value::Integer(0));
             }
         }

@@ -11,6 +11,7 @@ use vlia_core::config::{ExperimentConfig, ModelConfig, RobotIntention};
 use crate::ablation::config::slug;
 use crate::error::{ExperimentError, Result};
 use crate::training::checkpoint;
+use crate::training::phase::steps_before_posttraining;
 
 /// One training run of the plan.
 #[derive(Clone, Debug, PartialEq)]
@@ -116,6 +117,7 @@ pub fn plan(root: &Path, variants: &[(String, ExperimentConfig, bool)]) -> Resul
             None
         };
         let mut t = config.clone();
+        t.train.grounding_steps = 0;
         t.train.pretrain_steps = 0;
         // The frozen-backbone warm-up belongs to pre-training.
         t.train.frozen_backbone_steps = 0;
@@ -123,7 +125,7 @@ pub fn plan(root: &Path, variants: &[(String, ExperimentConfig, bool)]) -> Resul
             let job = &pretrains[p];
             t.train.init_from = Some(checkpoint::path_for(
                 &job.dir.join("checkpoints"),
-                job.config.train.pretrain_steps,
+                steps_before_posttraining(&job.config.train),
             ));
         }
         t.run.output_dir = root.join("train");
@@ -186,19 +188,31 @@ mod tests {
         assert_ne!(ours.pretrain, pi0.pretrain);
         assert_eq!(robot_only.pretrain, None);
         let post = &plan.posttrains[ours.posttrain].config.train;
-        assert_eq!((post.pretrain_steps, post.frozen_backbone_steps), (0, 0));
+        assert_eq!(
+            (
+                post.grounding_steps,
+                post.pretrain_steps,
+                post.frozen_backbone_steps
+            ),
+            (0, 0, 0)
+        );
         let pre = &plan.pretrains[ours.pretrain.unwrap()];
         assert_eq!(pre.config.train.steps, 0);
+        // Post-training starts where grounding and pre-training end.
+        assert!(pre.config.train.grounding_steps > 0);
         assert_eq!(
             post.init_from.as_deref(),
             Some(
                 checkpoint::path_for(
                     &pre.dir.join("checkpoints"),
-                    pre.config.train.pretrain_steps
+                    pre.config.train.grounding_steps + pre.config.train.pretrain_steps
                 )
                 .as_path()
             )
         );
+        // pi0-like has no intention to ground.
+        let pi0_pre = &plan.pretrains[pi0.pretrain.unwrap()];
+        assert_eq!(pi0_pre.config.train.grounding_steps, 0);
         let robot = &plan.posttrains[robot_only.posttrain].config;
         assert_eq!(
             (robot.data.human_fraction, robot.train.init_from.clone()),

@@ -113,12 +113,28 @@ impl TrainingData {
         }
     }
 
+    /// A line for the log: what the grounding phase draws from.
+    pub fn grounding_summary(&self, steps: usize) -> String {
+        format!(
+            "grounding: {steps} steps of the intention loss alone on the {} intention frames of the in-the-wild clips (train.grounding_steps)",
+            self.wild.intention_len()
+        )
+    }
+
     /// One batch of `phase`, every draw from `rng`.
     pub fn batch<R: Rng>(&mut self, phase: Phase, size: usize, rng: &mut R) -> Result<Batch> {
         let mut samples = Vec::with_capacity(size);
         let mut given = Vec::with_capacity(size);
         for _ in 0..size {
             let (source, (index, t)) = match phase {
+                Phase::Grounding => {
+                    let frame = self.wild.draw_intention(rng).ok_or_else(|| {
+                        ExperimentError::Invalid(
+                            "grounding (train.grounding_steps) learns from the intention frames of the in-the-wild clips, and they have none: raise world.human_wild_clips".into(),
+                        )
+                    })?;
+                    (Source::HumanWild, frame)
+                }
                 Phase::Pretrain => {
                     if self.wild.is_empty() {
                         return Err(ExperimentError::Invalid(

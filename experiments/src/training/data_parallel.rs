@@ -16,7 +16,6 @@
 
 use std::ops::Range;
 
-use burn::module::Module;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use rand::rngs::StdRng;
@@ -110,7 +109,7 @@ pub fn loss_and_gradients(
         let share = LossShare::of(action, batch_action, intent, batch_intent);
         // A fork has fresh autodiff leaves (so each thread records its own graph) over
         // the same weights, and the same parameter ids.
-        let replica = model.clone().fork(device);
+        let replica = model.fork_for_loss(settings, device);
         work.push((shard, draws.rows(range.clone()), share, replica));
     }
     let results: Vec<Result<(StepLoss, GradientsParams)>> = std::thread::scope(|scope| {

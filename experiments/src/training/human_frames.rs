@@ -11,21 +11,15 @@ use crate::error::{ExperimentError, Result};
 /// A (clip index, frame) pair.
 pub type Frame = (usize, usize);
 
-/// Every frame of a human source, with its intention frames set apart when a share is
-/// asked for.
+/// Every frame of a human source, with its intention frames set apart.
 #[derive(Debug)]
 pub struct HumanFrames {
     /// Every frame in clip order; uniform draws index it.
     all: Vec<Frame>,
-    intention_frames: usize,
-    by_share: Option<ShareDraw>,
-}
-
-#[derive(Debug)]
-struct ShareDraw {
     intention: Vec<Frame>,
     rest: Vec<Frame>,
-    sampler: MixtureSampler,
+    /// Intention frames vs the rest, when a share is asked for.
+    by_share: Option<MixtureSampler>,
 }
 
 impl HumanFrames {
@@ -43,29 +37,23 @@ impl HumanFrames {
                 }
             }
         }
-        let intention_frames = intention.len();
         let by_share = match intention_share {
             None => None,
-            Some(share) => {
-                let sampler =
-                    MixtureSampler::new(&[(share, intention.len()), (1.0 - share, rest.len())])
-                        .map_err(|e| {
-                            ExperimentError::Invalid(format!(
-                                "data.intention_share = {share} over the {what}: {} intention and {} other frames: {e}",
-                                intention.len(),
-                                rest.len()
-                            ))
-                        })?;
-                Some(ShareDraw {
-                    intention,
-                    rest,
-                    sampler,
-                })
-            }
+            Some(share) => Some(
+                MixtureSampler::new(&[(share, intention.len()), (1.0 - share, rest.len())])
+                    .map_err(|e| {
+                        ExperimentError::Invalid(format!(
+                            "data.intention_share = {share} over the {what}: {} intention and {} other frames: {e}",
+                            intention.len(),
+                            rest.len()
+                        ))
+                    })?,
+            ),
         };
         Ok(HumanFrames {
             all,
-            intention_frames,
+            intention,
+            rest,
             by_share,
         })
     }
@@ -79,20 +67,31 @@ impl HumanFrames {
         self.all.len()
     }
 
+    /// Number of intention frames.
+    pub fn intention_len(&self) -> usize {
+        self.intention.len()
+    }
+
     /// The intention frames' share of all frames (what uniform draws give).
     pub fn natural_intention_share(&self) -> f64 {
-        self.intention_frames as f64 / self.all.len().max(1) as f64
+        self.intention.len() as f64 / self.all.len().max(1) as f64
     }
 
     /// One frame; `self` must not be empty.
     pub fn draw<R: Rng>(&self, rng: &mut R) -> Frame {
         match &self.by_share {
             None => self.all[rng.random_range(0..self.all.len())],
-            Some(s) => match s.sampler.draw(rng) {
-                (0, i) => s.intention[i],
-                (_, i) => s.rest[i],
+            Some(sampler) => match sampler.draw(rng) {
+                (0, i) => self.intention[i],
+                (_, i) => self.rest[i],
             },
         }
+    }
+
+    /// One intention frame, uniformly (`None` if the source has none).
+    pub fn draw_intention<R: Rng>(&self, rng: &mut R) -> Option<Frame> {
+        (!self.intention.is_empty())
+            .then(|| self.intention[rng.random_range(0..self.intention.len())])
     }
 }
 
@@ -140,6 +139,32 @@ mod tests {
             let got = intention_share_of_draws(&shared, &clips);
             assert!((got - share).abs() < 0.015, "share {share}: drew {got}");
         }
+    }
+
+    #[test]
+    fn grounding_draws_only_intention_frames() {
+        let clips = clips();
+        let frames = HumanFrames::new(&clips, None, "wild clips").unwrap();
+        let mut rng = StdRng::seed_from_u64(4);
+        let drawn: Vec<Frame> = (0..2_000)
+            .map(|_| frames.draw_intention(&mut rng).unwrap())
+            .collect();
+        assert!(
+            drawn
+                .iter()
+                .all(|&(i, t)| clips[i].clip.phase(t) == ClipPhase::Intention)
+        );
+        // Uniform over all of them: with ~100 intention frames, 2,000 draws miss one with
+        // probability ~100 * exp(-20).
+        let distinct: std::collections::HashSet<_> = drawn.iter().collect();
+        assert!(frames.intention.len() < 200, "{}", frames.intention.len());
+        assert_eq!(distinct.len(), frames.intention.len());
+        assert_eq!(
+            HumanFrames::new(&[], None, "wild clips")
+                .unwrap()
+                .draw_intention(&mut rng),
+            None
+        );
     }
 
     #[test]

@@ -1,12 +1,14 @@
-//! The two training phases and where each step of a run falls.
+//! The training phases and where each step of a run falls.
 
 use serde::{Deserialize, Serialize};
 use vlia_core::config::TrainConfig;
 
-/// Pre-training (in-the-wild human clips) or post-training (robot + on-task human).
+/// Grounding (the intention alone, on in-the-wild intention frames), pre-training
+/// (in-the-wild human clips) or post-training (robot + on-task human), in that order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Phase {
+    Grounding,
     Pretrain,
     Posttrain,
 }
@@ -14,6 +16,7 @@ pub enum Phase {
 impl Phase {
     pub fn name(self) -> &'static str {
         match self {
+            Phase::Grounding => "grounding",
             Phase::Pretrain => "pretrain",
             Phase::Posttrain => "posttrain",
         }
@@ -29,28 +32,41 @@ pub struct PhaseStep {
     pub length: usize,
 }
 
-/// Steps of a whole run (both phases).
+/// Steps of a whole run (every phase).
 pub fn total_steps(train: &TrainConfig) -> usize {
-    train.pretrain_steps + train.steps
+    train.grounding_steps + train.pretrain_steps + train.steps
+}
+
+/// The steps that come before post-training (grounding and pre-training): a post-training
+/// that starts from another run's weights starts from its checkpoint at this step.
+pub fn steps_before_posttraining(train: &TrainConfig) -> usize {
+    train.grounding_steps + train.pretrain_steps
+}
+
+/// The first step that trains actions (the frozen-backbone warm-up starts there).
+pub fn first_action_step(train: &TrainConfig) -> usize {
+    train.grounding_steps
 }
 
 /// The phase of global step `step` (`None` past the end).
 pub fn phase_of(train: &TrainConfig, step: usize) -> Option<PhaseStep> {
-    if step < train.pretrain_steps {
-        Some(PhaseStep {
-            phase: Phase::Pretrain,
-            local: step,
-            length: train.pretrain_steps,
-        })
-    } else if step < total_steps(train) {
-        Some(PhaseStep {
-            phase: Phase::Posttrain,
-            local: step - train.pretrain_steps,
-            length: train.steps,
-        })
-    } else {
-        None
+    let phases = [
+        (Phase::Grounding, train.grounding_steps),
+        (Phase::Pretrain, train.pretrain_steps),
+        (Phase::Posttrain, train.steps),
+    ];
+    let mut start = 0;
+    for (phase, length) in phases {
+        if step < start + length {
+            return Some(PhaseStep {
+                phase,
+                local: step - start,
+                length,
+            });
+        }
+        start += length;
     }
+    None
 }
 
 #[cfg(test)]
@@ -81,5 +97,28 @@ mod tests {
             ..TrainConfig::default()
         };
         assert_eq!(phase_of(&no_pretrain, 0).unwrap().phase, Phase::Posttrain);
+        let grounded = TrainConfig {
+            grounding_steps: 2,
+            pretrain_steps: 3,
+            steps: 1,
+            ..TrainConfig::default()
+        };
+        let at: Vec<_> = (0..7)
+            .map(|s| phase_of(&grounded, s).map(|p| (p.phase, p.local, p.length)))
+            .collect();
+        assert_eq!(
+            at,
+            vec![
+                Some((Phase::Grounding, 0, 2)),
+                Some((Phase::Grounding, 1, 2)),
+                Some((Phase::Pretrain, 0, 3)),
+                Some((Phase::Pretrain, 1, 3)),
+                Some((Phase::Pretrain, 2, 3)),
+                Some((Phase::Posttrain, 0, 1)),
+                None,
+            ]
+        );
+        assert_eq!(steps_before_posttraining(&grounded), 5);
+        assert_eq!(first_action_step(&grounded), 2);
     }
 }

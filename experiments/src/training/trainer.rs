@@ -1,5 +1,5 @@
-//! The training loop of `vlia train`: phases with fresh AdamW each, the frozen-backbone
-//! warm-up, global-norm clipping, warm-up + cosine learning rates, the optional EMA,
+//! The training loop of `vlia train`: phases with fresh AdamW each (grounding,
+//! pre-training, post-training), the frozen-backbone warm-up, global-norm clipping, warm-up + cosine learning rates, the optional EMA,
 //! periodic atomic checkpoints, exact resume, a progress bar, JSONL metrics and a
 //! loss-curve PNG.
 
@@ -22,7 +22,7 @@ use crate::training::checkpoint::{self, CheckpointMeta};
 use crate::training::data_parallel::loss_and_gradients;
 use crate::training::ema;
 use crate::training::metrics_log::{MetricsLog, StepRecord};
-use crate::training::phase::{phase_of, total_steps};
+use crate::training::phase::{first_action_step, phase_of, steps_before_posttraining, total_steps};
 use crate::training::prefetch::{BatchPrefetcher, PreparedBatch};
 use crate::training::run_lock::RunLock;
 
@@ -213,6 +213,11 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     options
         .progress
         .say(&data.intention_share_summary(config.data.intention_share));
+    if train.grounding_steps > 0 {
+        options
+            .progress
+            .say(&data.grounding_summary(train.grounding_steps));
+    }
     let metrics_path = options.out_dir.join("metrics.jsonl");
     let mut log = MetricsLog::open(&metrics_path, start.step)?;
 
@@ -239,7 +244,9 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
             // Each phase starts with a fresh optimiser, as separate trainings would.
             optimizer = new_optimizer(config);
         }
-        let want_frozen = step < train.frozen_backbone_steps;
+        let want_frozen = (first_action_step(train)
+            ..first_action_step(train) + train.frozen_backbone_steps)
+            .contains(&step);
         if want_frozen != frozen {
             model = set_backbone_frozen(model, want_frozen);
             frozen = want_frozen;
@@ -346,7 +353,7 @@ fn prune(
         return Ok(());
     };
     let step_of = |step: usize| previous == checkpoint::path_for(dir, step);
-    let end_of_pretraining = train.pretrain_steps > 0 && step_of(train.pretrain_steps);
+    let end_of_pretraining = train.pretrain_steps > 0 && step_of(steps_before_posttraining(train));
     let kept_for_curves = checkpoint::step_of_path(previous)
         .zip(train.keep_every)
         .is_some_and(|(step, every)| step % every == 0);

@@ -80,6 +80,14 @@ pub struct VliaSettings {
     pub euler_steps: usize,
 }
 
+impl VliaSettings {
+    /// Whether the loss trains the action expert (an action loss without weight has no
+    /// gradient, so the expert is not run: grounding).
+    pub fn trains_actions(&self) -> bool {
+        self.lambda_action != 0.0
+    }
+}
+
 /// Model inputs of a batch (states normalised, text padded).
 #[derive(Clone, Debug)]
 pub struct VliaInputs {
@@ -343,10 +351,7 @@ impl Vlia {
             .repeat_dim(0, b);
         let mut logits = Vec::with_capacity(k);
         let mut tokens = vec![Vec::with_capacity(k); b];
-        for step in 0..=k {
-            if step == k && !feed_last {
-                break;
-            }
+        for step in 0..k + usize::from(feed_last) {
             let (hidden, next) = self.step(input, p + step, cache, valid);
             cache = next;
             if step == k {
@@ -426,7 +431,7 @@ impl Vlia {
     /// each grounding step was slower than the last (123 down to 44 samples/s over 500
     /// steps on two threads, docs/NOTES.md, session 8).
     pub fn fork_for_loss(&self, settings: &VliaSettings, device: &Device) -> Vlia {
-        if settings.lambda_action != 0.0 {
+        if settings.trains_actions() {
             return self.clone().fork(device);
         }
         Vlia {
@@ -466,13 +471,11 @@ impl Vlia {
         let device = inputs.states.device();
         let b = inputs.text_valid.len();
         let (cache, valid) = self.prefix(inputs);
-        let p = cache.len();
         // An action loss without weight has no gradient: the expert is not run
-        // (grounding), and nothing is computed for it alone. Burn's autodiff keeps the
-        // graph of results that no loss uses, so computing them would make each step
-        // slower than the last (docs/NOTES.md, session 8).
-        let needs_expert = settings.lambda_action != 0.0;
-        let (logits, _, cache) = self.intention(cache, &valid, needs_expert, |step, logits| {
+        // (grounding), and neither is the last intention token, whose keys and values only
+        // the expert reads.
+        let trains_actions = settings.trains_actions();
+        let (logits, _, cache) = self.intention(cache, &valid, trains_actions, |step, logits| {
             let predicted: Vec<u32> = argmax_rows(logits);
             (0..b)
                 .map(|i| match &targets.given[i] {
@@ -509,14 +512,37 @@ impl Vlia {
             }
             None => Tensor::<1>::zeros([1], &device),
         };
-        if !needs_expert {
-            let intent = intent * share.intent;
-            return VliaLoss {
-                action: Tensor::<1>::zeros([1], &device),
-                total: intent.clone() * settings.lambda_intent,
-                intent,
-            };
+        let action = if trains_actions {
+            self.action_loss(cache, &valid, inputs, targets, settings, draws)
+        } else {
+            Tensor::<1>::zeros([1], &device)
+        };
+        // Scaling by the whole batch's share (1.0) is exact, so one-thread losses and
+        // gradients are unchanged by it.
+        let (action, intent) = (action * share.action, intent * share.intent);
+        let total =
+            action.clone() * settings.lambda_action + intent.clone() * settings.lambda_intent;
+        VliaLoss {
+            action,
+            intent,
+            total,
         }
+    }
+
+    /// The flow-matching loss of the expert on `cache`: the prefix, whose keys' validity
+    /// is `valid`, then the intention tokens.
+    fn action_loss(
+        &self,
+        cache: KvCache,
+        valid: &[Vec<bool>],
+        inputs: &VliaInputs,
+        targets: &VliaTargets,
+        settings: &VliaSettings,
+        draws: &LossDraws,
+    ) -> Tensor<1> {
+        let device = inputs.states.device();
+        let b = valid.len();
+        let prefix_len = valid.first().map_or(0, Vec::len);
         // Which samples' experts see the intention tokens.
         let use_intention: Vec<bool> = (0..b)
             .map(|i| {
@@ -538,25 +564,15 @@ impl Vlia {
         let [_, h, d] = targets.actions.dims();
         let noise = Tensor::<1>::from_floats(draws.noise.as_slice(), &device).reshape([b, h, d]);
         let time = Tensor::<1>::from_floats(draws.times.as_slice(), &device);
-        let context = self.expert_context(cache, &context_valid, p, inputs);
-        let action = self.expert.loss(
+        let context = self.expert_context(cache, &context_valid, prefix_len, inputs);
+        self.expert.loss(
             &context,
             inputs.states.clone(),
             targets.actions.clone(),
             targets.action_mask.clone(),
             noise,
             time,
-        );
-        // Scaling by the whole batch's share (1.0) is exact, so one-thread losses and
-        // gradients are unchanged by it.
-        let (action, intent) = (action * share.action, intent * share.intent);
-        let total =
-            action.clone() * settings.lambda_action + intent.clone() * settings.lambda_intent;
-        VliaLoss {
-            action,
-            intent,
-            total,
-        }
+        )
     }
 
     /// Inference: the prefix once into the cache, then (with `cot`) the intention tokens

@@ -1,7 +1,7 @@
 //! The training loop of `vlia train`: phases with fresh AdamW each (grounding,
-//! pre-training, post-training), the frozen-backbone warm-up, global-norm clipping, warm-up + cosine learning rates, the optional EMA,
-//! periodic atomic checkpoints, exact resume, a progress bar, JSONL metrics and a
-//! loss-curve PNG.
+//! pre-training, post-training), the frozen-backbone warm-up, global-norm clipping,
+//! warm-up + cosine learning rates, the optional EMA, periodic atomic checkpoints, exact
+//! resume, a progress bar, JSONL metrics and a loss-curve PNG.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -106,6 +106,15 @@ fn bad_configs_fail_naming_key_and_line() {
             "grounding_without_intention.toml",
             vec!["`train.grounding_steps`", "set train.grounding_steps = 0"],
         ),
+        (
+            "grounding_floor_above_peak.toml",
+            vec![
+                "`train.grounding_min_learning_rate`",
+                "must be in [0, train.learning_rate = 0.001], got 0.01",
+                "`train.grounding_batch_size`",
+                "must be at least 1, got 0",
+            ],
+        ),
     ];
     for (file, expected) in cases {
         let path = format!("experiments/configs/invalid/{file}");

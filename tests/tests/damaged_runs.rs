@@ -227,7 +227,9 @@ fn a_batch_far_beyond_the_machines_memory_is_refused_up_front() {
         .unwrap_err()
         .to_string();
     assert!(
-        error.contains("train.batch_size = 10000000 needs about"),
+        error.contains(
+            "a batch of 10000000 (train.batch_size or train.grounding_batch_size) needs about"
+        ),
         "{error}"
     );
     assert!(error.contains("use a batch of at most"), "{error}");

@@ -1,5 +1,6 @@
 //! The tanh-approximate GELU of SigLIP and Gemma (`gelu_pytorch_tanh`), written as
-//! `x * sigmoid(2 * sqrt(2/pi) * (x + 0.044715 x^3))`.
+//! `x * sigmoid(2 * sqrt(2/pi) * (x + 0.044715 x^3))`. On flex it runs as one fused kernel
+//! ([`crate::fused::gelu`]); elsewhere as composed here.
 //!
 //! That is the same function as Burn's `gelu_approximate` (`0.5 x (1 + tanh(u)) =
 //! x sigmoid(2u)`), with fewer, cheaper operations: on flex, Burn's version spends about
@@ -10,14 +11,17 @@
 use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
 
+pub use crate::fused::gelu::gelu_tanh;
+
 /// `2 * sqrt(2 / pi)`.
-const TWO_SQRT_2_OVER_PI: f64 =
+pub(crate) const TWO_SQRT_2_OVER_PI: f64 =
     2.0 * core::f64::consts::FRAC_2_SQRT_PI * core::f64::consts::FRAC_1_SQRT_2;
 /// The cubic coefficient of the approximation.
-const CUBIC: f64 = 0.044715;
+pub(crate) const CUBIC: f64 = 0.044715;
 
-/// Tanh-approximate GELU, elementwise.
-pub fn gelu_tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+/// Tanh-approximate GELU, elementwise, from Burn's operations (the backends without the
+/// fused kernel).
+pub fn gelu_tanh_composed<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     let square = x.clone() * x.clone();
     let u2 = x.clone() * (square * (CUBIC * TWO_SQRT_2_OVER_PI) + TWO_SQRT_2_OVER_PI);
     x * sigmoid(u2)
@@ -61,24 +65,29 @@ mod tests {
     #[test]
     fn matches_the_f64_function_within_f32_rounding() {
         let values: Vec<f32> = (-400..=400).map(|i| i as f32 * 0.025).collect();
-        let ours = errors(gelu_tanh, &values);
+        let fused = errors(gelu_tanh, &values);
+        let composed = errors(gelu_tanh_composed, &values);
         let burns = errors(gelu_approximate, &values);
-        println!("max |error| on |x| <= 10, value / gradient: ours {ours:?}, Burn's {burns:?}");
-        // Values to Burn's accuracy; slopes to ~2e-6 (Burn's 5e-7): sigmoid's `1 - s`
-        // rounds where s is near 1. Both are far below what f32 matmuls add.
-        assert!(
-            ours.0 < 1e-6 && burns.0 < 1e-6,
-            "values: ours {ours:?}, Burn's {burns:?}"
+        println!(
+            "max |error| on |x| <= 10, value / gradient: fused {fused:?}, composed {composed:?}, Burn's {burns:?}"
         );
-        assert!(ours.1 < 4e-6, "gradients: ours {ours:?}");
+        // Values to Burn's accuracy; slopes to ~2e-6 (Burn's 5e-7): sigmoid's `1 - s`
+        // rounds where s is near 1. All far below what f32 matmuls add.
+        for (name, e) in [("fused", fused), ("composed", composed), ("Burn's", burns)] {
+            assert!(e.0 < 1e-6, "{name} values: {e:?}");
+        }
+        assert!(fused.1 < 4e-6, "fused gradients: {fused:?}");
+        assert!(composed.1 < 4e-6, "composed gradients: {composed:?}");
     }
 
     #[test]
     fn keeps_extremes_finite_and_nan_as_nan() {
         let device = Device::flex();
         let x = Tensor::<1>::from_floats([-1e4, -50.0, 50.0, 1e4, f32::NAN], &device);
-        let y: Vec<f32> = gelu_tanh(x).into_data().try_to_vec().unwrap();
-        assert_eq!(&y[..4], &[0.0, 0.0, 50.0, 1e4]);
-        assert!(y[4].is_nan());
+        for f in [gelu_tanh, gelu_tanh_composed] {
+            let y: Vec<f32> = f(x.clone()).into_data().try_to_vec().unwrap();
+            assert_eq!(&y[..4], &[0.0, 0.0, 50.0, 1e4]);
+            assert!(y[4].is_nan());
+        }
     }
 }

@@ -4,12 +4,13 @@
 //! decoder with grouped-query attention, rotate-half RoPE, Gemma RMSNorm and a KV cache
 //! ([`gemma`], [`rms_norm`], [`rotary`], [`kv_cache`]), their PaliGemma composition with
 //! presets from `tiny` to `paligemma-3b-224` ([`paligemma`]), and block-causal
-//! (prefix-LM) masks ([`mask`]), and import of Hugging Face PaliGemma checkpoints
+//! (prefix-LM) masks ([`mask`]), fused flex kernels for the softmax and GELU ([`fused`]), and import of Hugging Face PaliGemma checkpoints
 //! ([`hf_config`], [`hf_import`], [`hf_logits`]).
 
 pub mod activation;
 pub mod attention;
 pub mod error;
+pub mod fused;
 pub mod gemma;
 pub mod hf_config;
 pub mod hf_import;

@@ -301,6 +301,17 @@ pub struct TrainConfig {
     /// "look at the plate" plateau for thousands of steps (docs/NOTES.md, session 7).
     #[serde(default)]
     pub grounding_steps: usize,
+    /// Batch size of the grounding phase (absent = `batch_size`). Leaving the plateau
+    /// takes optimiser steps more than samples, so smaller grounding batches buy steps
+    /// (docs/NOTES.md, session 9).
+    #[serde(default)]
+    pub grounding_batch_size: Option<usize>,
+    /// Where the grounding phase's cosine ends (absent = `min_learning_rate`; equal to
+    /// `learning_rate` = a constant rate after warm-up). A constant 1e-3 left the plateau
+    /// at 750 steps and reached 4.3% error at 2,000, against 9.9% for the cosine to 1e-4
+    /// (docs/NOTES.md, session 9).
+    #[serde(default)]
+    pub grounding_min_learning_rate: Option<f64>,
     /// Pre-training steps on in-the-wild human data (0 = no pre-training).
     #[serde(default)]
     pub pretrain_steps: usize,
@@ -354,6 +365,8 @@ impl Default for TrainConfig {
         TrainConfig {
             pretrain_lambda_intent: None,
             grounding_steps: 0,
+            grounding_batch_size: None,
+            grounding_min_learning_rate: None,
             pretrain_steps: 0,
             steps: default_steps(),
             batch_size: default_batch_size(),
@@ -873,22 +886,33 @@ impl TrainConfig {
             },
         );
         c.at_least("batch_size", self.batch_size, 1);
+        if let Some(b) = self.grounding_batch_size {
+            c.at_least("grounding_batch_size", b, 1);
+        }
         if let Some(l) = self.pretrain_lambda_intent {
             c.in_range("pretrain_lambda_intent", l, 0.0, 1e6);
         }
         c.positive("learning_rate", self.learning_rate);
-        c.check(
-            self.min_learning_rate.is_finite()
-                && self.min_learning_rate >= 0.0
-                && self.min_learning_rate <= self.learning_rate,
-            "min_learning_rate",
-            || {
-                format!(
-                    "must be in [0, train.learning_rate = {}], got {}",
-                    self.learning_rate, self.min_learning_rate
-                )
-            },
-        );
+        let floors = [
+            ("min_learning_rate", Some(self.min_learning_rate)),
+            (
+                "grounding_min_learning_rate",
+                self.grounding_min_learning_rate,
+            ),
+        ];
+        for (key, floor) in floors {
+            let Some(floor) = floor else { continue };
+            c.check(
+                floor.is_finite() && floor >= 0.0 && floor <= self.learning_rate,
+                key,
+                || {
+                    format!(
+                        "must be in [0, train.learning_rate = {}], got {floor}",
+                        self.learning_rate
+                    )
+                },
+            );
+        }
         for (key, n) in &phases {
             c.check(self.warmup_steps <= *n, "warmup_steps", || {
                 format!(

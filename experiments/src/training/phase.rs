@@ -48,6 +48,34 @@ pub fn first_action_step(train: &TrainConfig) -> usize {
     train.grounding_steps
 }
 
+/// The batch size of `phase` (grounding may have its own).
+pub fn batch_size(train: &TrainConfig, phase: Phase) -> usize {
+    match phase {
+        Phase::Grounding => train.grounding_batch_size.unwrap_or(train.batch_size),
+        Phase::Pretrain | Phase::Posttrain => train.batch_size,
+    }
+}
+
+/// The learning rate `phase`'s cosine decays to (grounding may have its own).
+pub fn min_learning_rate(train: &TrainConfig, phase: Phase) -> f64 {
+    match phase {
+        Phase::Grounding => train
+            .grounding_min_learning_rate
+            .unwrap_or(train.min_learning_rate),
+        Phase::Pretrain | Phase::Posttrain => train.min_learning_rate,
+    }
+}
+
+/// The largest batch of any phase that has steps (what a step's memory must fit).
+pub fn largest_batch_size(train: &TrainConfig) -> usize {
+    let grounding = if train.grounding_steps > 0 {
+        batch_size(train, Phase::Grounding)
+    } else {
+        0
+    };
+    grounding.max(train.batch_size)
+}
+
 /// The phase of global step `step` (`None` past the end).
 pub fn phase_of(train: &TrainConfig, step: usize) -> Option<PhaseStep> {
     let phases = [
@@ -72,6 +100,39 @@ pub fn phase_of(train: &TrainConfig, step: usize) -> Option<PhaseStep> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grounding_has_its_own_batch_size_when_set() {
+        let mut train = TrainConfig {
+            grounding_steps: 4,
+            batch_size: 32,
+            ..TrainConfig::default()
+        };
+        assert_eq!(batch_size(&train, Phase::Grounding), 32);
+        train.grounding_batch_size = Some(16);
+        assert_eq!(batch_size(&train, Phase::Grounding), 16);
+        assert_eq!(batch_size(&train, Phase::Pretrain), 32);
+        assert_eq!(batch_size(&train, Phase::Posttrain), 32);
+        assert_eq!(largest_batch_size(&train), 32);
+        train.grounding_batch_size = Some(64);
+        assert_eq!(largest_batch_size(&train), 64);
+        train.grounding_steps = 0;
+        assert_eq!(largest_batch_size(&train), 32);
+    }
+
+    #[test]
+    fn grounding_has_its_own_learning_rate_floor_when_set() {
+        let mut train = TrainConfig {
+            learning_rate: 1e-3,
+            min_learning_rate: 1e-4,
+            ..TrainConfig::default()
+        };
+        assert_eq!(min_learning_rate(&train, Phase::Grounding), 1e-4);
+        train.grounding_min_learning_rate = Some(1e-3);
+        assert_eq!(min_learning_rate(&train, Phase::Grounding), 1e-3);
+        assert_eq!(min_learning_rate(&train, Phase::Pretrain), 1e-4);
+        assert_eq!(min_learning_rate(&train, Phase::Posttrain), 1e-4);
+    }
 
     #[test]
     fn steps_fall_into_phases_in_order() {

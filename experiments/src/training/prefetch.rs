@@ -16,7 +16,7 @@ use vlia_core::config::TrainConfig;
 
 use crate::error::{ExperimentError, Result};
 use crate::training::batches::TrainingData;
-use crate::training::phase::phase_of;
+use crate::training::phase::{batch_size, phase_of};
 use crate::training::step_rng::step_rng;
 
 /// Batches the worker may have ready before the trainer takes them.
@@ -106,7 +106,7 @@ fn draw_batches(
         let message = match phase_of(train, step) {
             Some(at) => {
                 let mut rng = step_rng(seed, step);
-                data.batch(at.phase, train.batch_size, &mut rng)
+                data.batch(at.phase, batch_size(train, at.phase), &mut rng)
                     .map(|batch| PreparedBatch { step, batch, rng })
             }
             None => Err(ExperimentError::Invalid(format!(

@@ -22,7 +22,10 @@ use crate::training::checkpoint::{self, CheckpointMeta};
 use crate::training::data_parallel::loss_and_gradients;
 use crate::training::ema;
 use crate::training::metrics_log::{MetricsLog, StepRecord};
-use crate::training::phase::{first_action_step, phase_of, steps_before_posttraining, total_steps};
+use crate::training::phase::{
+    batch_size, first_action_step, largest_batch_size, min_learning_rate, phase_of,
+    steps_before_posttraining, total_steps,
+};
 use crate::training::prefetch::{BatchPrefetcher, PreparedBatch};
 use crate::training::run_lock::RunLock;
 
@@ -168,7 +171,7 @@ fn check_step_fits(setup: &RunSetup, parameters: usize) -> Result<()> {
         RefreshKind::nothing().with_memory(MemoryRefreshKind::nothing().with_ram()),
     );
     let total = system.total_memory() as f64;
-    let batch = setup.config.train.batch_size;
+    let batch = largest_batch_size(&setup.config.train);
     let needed = training_step_bytes(&setup.model_config, batch, parameters);
     // Unknown machine memory (0): nothing to compare with.
     if total == 0.0 || needed <= total {
@@ -179,7 +182,7 @@ fn check_step_fits(setup: &RunSetup, parameters: usize) -> Result<()> {
     let fits = ((total - fixed) / per_sample).floor().max(0.0) as usize;
     let gib = |b: f64| b / (1u64 << 30) as f64;
     Err(ExperimentError::Invalid(format!(
-        "train.batch_size = {batch} needs about {:.1} GiB per training step (estimated from the model's sizes), but this machine has {:.1} GiB: use a batch of at most {fits}",
+        "a batch of {batch} (train.batch_size or train.grounding_batch_size) needs about {:.1} GiB per training step (estimated from the model's sizes), but this machine has {:.1} GiB: use a batch of at most {fits}",
         gib(needed),
         gib(total)
     )))
@@ -275,7 +278,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
             train.warmup_steps,
             at.length,
             train.learning_rate,
-            train.min_learning_rate,
+            min_learning_rate(train, at.phase),
         );
         model = optimizer.step(lr, model, grads);
         if let (Some(decay), Some(e)) = (train.ema_decay, ema.take()) {
@@ -291,7 +294,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
             learning_rate: lr,
             grad_norm,
             frozen_backbone: frozen,
-            samples_per_s: train.batch_size as f64 / seconds.max(1e-9),
+            samples_per_s: batch_size(train, at.phase) as f64 / seconds.max(1e-9),
         };
         log.append(&record)?;
         bar.set_message(format!(

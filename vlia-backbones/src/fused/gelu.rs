@@ -1,0 +1,48 @@
+//! The tanh-approximate GELU, fused: `y = x * s` with `s = sigmoid(2u)`,
+//! `u = sqrt(2/pi) (x + 0.044715 x^3)`, and `dy/dx = s + x s (1 - s) 2u'`, one exponential
+//! per element each way (the composed form evaluates it in the forward and again in the
+//! sigmoid's backward, around a dozen other passes).
+
+use burn::prelude::*;
+
+use super::{FusedUnary, apply};
+use crate::activation::{CUBIC, TWO_SQRT_2_OVER_PI, gelu_tanh_composed};
+
+#[derive(Clone, Copy, Debug)]
+struct GeluTanh;
+
+/// `s = sigmoid(2u)` at `x`.
+#[inline]
+fn gate(x: f32) -> f32 {
+    let k = TWO_SQRT_2_OVER_PI as f32;
+    let u2 = x * (k + (k * CUBIC as f32) * x * x);
+    // exp overflows to +inf for very negative u2, which gives s = 0, the limit.
+    1.0 / (1.0 + (-u2).exp())
+}
+
+impl FusedUnary for GeluTanh {
+    const SAVES_OUTPUT: bool = false;
+
+    fn row_len(shape: &[usize]) -> usize {
+        shape.iter().product()
+    }
+
+    fn forward(x: &[f32], out: &mut Vec<f32>) {
+        out.extend(x.iter().map(|&x| x * gate(x)));
+    }
+
+    fn backward(x: &[f32], grad: &[f32], out: &mut Vec<f32>) {
+        let k = TWO_SQRT_2_OVER_PI as f32;
+        let k3 = 3.0 * k * CUBIC as f32;
+        out.extend(x.iter().zip(grad).map(|(&x, &g)| {
+            let s = gate(x);
+            let du2 = k + k3 * x * x;
+            g * (s + x * s * (1.0 - s) * du2)
+        }));
+    }
+}
+
+/// Tanh-approximate GELU, elementwise (fused on flex, see [`super`]).
+pub fn gelu_tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    apply(GeluTanh, x, gelu_tanh_composed)
+}

@@ -5,6 +5,11 @@
 //!
 //! `cargo bench -p vlia-heads --bench model` (add `-- tiny`, `-- tiny64`, `-- base` or `-- small` to
 //! run one preset).
+//!
+//! `-- --reference torch_1t.json` (repeatable) reads the figures of the PyTorch reference
+//! (`benches/reference/model_reference.py --json`) and prints each Rust figure's ratio to
+//! them (Rust / PyTorch: below 1 is faster); `-- --json PATH` writes this run's figures in
+//! the same layout.
 
 use std::time::{Duration, Instant};
 
@@ -87,10 +92,79 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// A PyTorch reference run: its label (file name, thread count) and per-preset figures.
+struct Reference {
+    label: String,
+    results: serde_json::Value,
+}
+
+impl Reference {
+    fn load(path: &str) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+        let json: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| format!("{path}: not JSON: {e}"))?;
+        let results = json.get("results").cloned().ok_or_else(|| {
+            format!("{path}: no `results` object (write it with model_reference.py --json)")
+        })?;
+        let threads = json.get("threads").and_then(|t| t.as_u64()).unwrap_or(0);
+        let version = json
+            .get("torch_version")
+            .and_then(|v| v.as_str())
+            .unwrap_or("?");
+        Ok(Reference {
+            label: format!("PyTorch {version}, {threads} thread(s)"),
+            results,
+        })
+    }
+
+    /// The reference's figure at `path` (e.g. `["tiny64", "train_ms", "8"]`).
+    fn figure(&self, path: &[&str]) -> Option<f64> {
+        path.iter()
+            .try_fold(&self.results, |v, key| v.get(*key))?
+            .as_f64()
+    }
+}
+
+/// Prints `ours` against every reference that has the figure at `path`.
+fn compare(references: &[Reference], path: &[&str], ours: f64) {
+    for r in references {
+        if let Some(theirs) = r.figure(path) {
+            println!(
+                "        vs {}: {theirs:.1} ms, ratio {:.2}",
+                r.label,
+                ours / theirs
+            );
+        }
+    }
+}
+
+/// `--name VALUE` arguments, in order.
+fn values_of(args: &[String], name: &str) -> Vec<String> {
+    args.windows(2)
+        .filter(|w| w[0] == name)
+        .map(|w| w[1].clone())
+        .collect()
+}
+
 fn main() {
-    let only = std::env::args()
-        .skip(1)
-        .find(|a| ["tiny", "tiny64", "base", "small"].contains(&a.as_str()));
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let only = args
+        .iter()
+        .find(|a| ["tiny", "tiny64", "base", "small"].contains(&a.as_str()))
+        .cloned();
+    let references: Vec<Reference> = match values_of(&args, "--reference")
+        .iter()
+        .map(|p| Reference::load(p))
+        .collect()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
+    };
+    let json_out = values_of(&args, "--json").pop();
+    let mut results = serde_json::Map::new();
     println!("VLIA model benchmark, Burn flex CPU backend, median of timed repetitions");
     for preset in ["tiny", "tiny64", "base", "small"] {
         if only.as_deref().is_some_and(|o| o != preset) {
@@ -101,6 +175,7 @@ fn main() {
         let device = Device::flex().autodiff();
         let mut model: Vlia = cfg.init(&device).expect("compatible preset");
         let mut optim = AdamWConfig::new().with_weight_decay(0.0).init();
+        let mut train_ms = serde_json::Map::new();
         for b in [8usize, 32] {
             let (inputs, targets) = batch(b, image, &device);
             let mut rng = StdRng::seed_from_u64(1);
@@ -116,10 +191,10 @@ fn main() {
                     times.push(ms(start.elapsed())); // the first step warms up
                 }
             }
-            println!(
-                "{preset:>5} train step, batch {b:>2}: {:>9.1} ms",
-                median(times)
-            );
+            let step = median(times);
+            println!("{preset:>5} train step, batch {b:>2}: {step:>9.1} ms");
+            compare(&references, &[preset, "train_ms", &b.to_string()], step);
+            train_ms.insert(b.to_string(), step.into());
         }
         let inference = model.valid();
         let device = Device::flex();
@@ -146,12 +221,32 @@ fn main() {
                 expert.push(ms(out.expert_time));
             }
         }
+        let parts = [
+            ("total", median(total)),
+            ("prefix", median(prefix)),
+            ("intention", median(intention)),
+            ("expert", median(expert)),
+        ];
         println!(
             "{preset:>5} inference (CoT + 10 Euler steps, batch 1): {:>7.1} ms = prefix {:.1} + intention {:.1} + expert {:.1}",
-            median(total),
-            median(prefix),
-            median(intention),
-            median(expert)
+            parts[0].1, parts[1].1, parts[2].1, parts[3].1
         );
+        compare(&references, &[preset, "inference_ms", "total"], parts[0].1);
+        let inference: serde_json::Map<String, serde_json::Value> = parts
+            .iter()
+            .map(|(k, v)| (k.to_string(), (*v).into()))
+            .collect();
+        results.insert(
+            preset.to_string(),
+            serde_json::json!({ "train_ms": train_ms, "inference_ms": inference }),
+        );
+    }
+    if let Some(path) = json_out {
+        let out = serde_json::json!({ "backend": "burn flex", "threads": 1, "results": results });
+        if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&out).unwrap()) {
+            eprintln!("error: cannot write {path}: {e}");
+            std::process::exit(2);
+        }
+        println!("written: {path}");
     }
 }

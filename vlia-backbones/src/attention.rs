@@ -67,6 +67,7 @@ pub fn attend(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_util::max_abs_difference;
     use burn::tensor::Distribution;
     use burn::tensor::module::attention;
     use burn::tensor::ops::AttentionModuleOptions;
@@ -107,11 +108,7 @@ mod tests {
             .iter()
             .zip(ours.iter().zip(&burns))
         {
-            let diff = a
-                .iter()
-                .zip(b)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f32, f32::max);
+            let diff = max_abs_difference(a, b);
             println!("{name}: max |difference| {diff:e}");
             assert!(diff < 1e-5, "{name} differs by {diff}");
         }

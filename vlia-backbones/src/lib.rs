@@ -21,6 +21,8 @@ pub mod paligemma;
 pub mod rms_norm;
 pub mod rotary;
 pub mod siglip;
+#[cfg(test)]
+mod test_util;
 pub mod tokenizer;
 
 pub use error::BackboneError;

@@ -44,6 +44,7 @@ pub fn softmax_last<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_util::max_abs_difference;
     use burn::tensor::Distribution;
 
     /// Values and input gradients of `f(x) . w` for a fixed weighting `w`.
@@ -61,13 +62,6 @@ mod tests {
         )
     }
 
-    fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-        a.iter()
-            .zip(b)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f32::max)
-    }
-
     #[test]
     fn matches_burns_softmax_and_its_gradient() {
         let device = Device::flex().autodiff();
@@ -82,7 +76,10 @@ mod tests {
         let (ours, our_grad) = value_and_grad(softmax_last, &x, &w);
         let (burns, burn_grad) =
             value_and_grad(|x| burn::tensor::activation::softmax(x, 2), &x, &w);
-        let (value_error, grad_error) = (max_diff(&ours, &burns), max_diff(&our_grad, &burn_grad));
+        let (value_error, grad_error) = (
+            max_abs_difference(&ours, &burns),
+            max_abs_difference(&our_grad, &burn_grad),
+        );
         println!(
             "max |difference| to Burn's softmax: values {value_error:e}, gradients {grad_error:e}"
         );
@@ -113,7 +110,7 @@ mod tests {
         let e = [1.0f32.exp(), 2.0f32.exp(), 3.0f32.exp()];
         let s: f32 = e.iter().sum();
         assert!(
-            max_diff(&y[..3], &[e[0] / s, e[1] / s, e[2] / s]) < 1e-6,
+            max_abs_difference(&y[..3], &[e[0] / s, e[1] / s, e[2] / s]) < 1e-6,
             "{y:?}"
         );
         assert_eq!(&y[3..], &[0.0, 0.0, 0.0]);

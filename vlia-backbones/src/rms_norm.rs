@@ -4,6 +4,8 @@
 use burn::module::Param;
 use burn::prelude::*;
 
+use crate::fused::rms::rms_normalize;
+
 /// Configuration of [`GemmaRmsNorm`].
 #[derive(Config, Debug)]
 pub struct GemmaRmsNormConfig {
@@ -37,10 +39,9 @@ impl GemmaRmsNorm {
     /// - input: `[..., d_model]`
     /// - output: same as input
     pub fn forward<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
-        let rms = (x.clone().powf_scalar(2.0).mean_dim(D - 1) + self.epsilon).sqrt();
         let scale = self.weight.val().add_scalar(1.0);
         let mut shape = [1usize; D];
         shape[D - 1] = scale.dims()[0];
-        x.div(rms).mul(scale.reshape(shape))
+        rms_normalize(x, self.epsilon).mul(scale.reshape(shape))
     }
 }

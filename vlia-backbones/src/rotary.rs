@@ -4,16 +4,22 @@
 //! `nn::RotaryEncoding` rotates interleaved pairs instead, which does not match
 //! checkpoints.
 
+use std::sync::Arc;
+
 use burn::prelude::*;
+
+use crate::fused::rotary::{RotationTables, rotate};
 
 /// The rotation of every position of a forward pass: cos and sin of
 /// `position * base^(-2i/d)`, `[batch, 1, seq, head_dim]`. Computed once per pass and
 /// shared by every layer's queries and keys (recomputing them per layer was ~2.6% of a
-/// 6-block training step, in `sinf`/`cosf` alone).
+/// 6-block training step, in `sinf`/`cosf` alone). On flex the rotation is the fused
+/// kernel of [`crate::fused::rotary`], which reads the same values from `tables`.
 #[derive(Clone, Debug)]
 pub struct Rotary {
     cos: Tensor<4>,
     sin: Tensor<4>,
+    tables: Option<Arc<RotationTables>>,
 }
 
 impl Rotary {
@@ -28,15 +34,25 @@ impl Rotary {
             .collect();
         let inv_freq = Tensor::<1>::from_floats(inv_freq.as_slice(), &device).reshape([1, 1, half]);
         let angles = positions.float().reshape([b, s, 1]).mul(inv_freq); // [b, s, half]
+        let tables = RotationTables::of(&angles);
         let angles = Tensor::cat(vec![angles.clone(), angles], 2).reshape([b, 1, s, d]);
         Rotary {
             cos: angles.clone().cos(),
             sin: angles.sin(),
+            tables,
         }
     }
 
     /// Rotates `x` `[batch, heads, seq, head_dim]`.
     pub fn apply(&self, x: Tensor<4>) -> Tensor<4> {
+        match &self.tables {
+            Some(tables) => rotate(x, tables, |x| self.apply_composed(x)),
+            None => self.apply_composed(x),
+        }
+    }
+
+    /// [`Rotary::apply`] from Burn's operations.
+    fn apply_composed(&self, x: Tensor<4>) -> Tensor<4> {
         let half = x.dims()[3] / 2;
         let x1 = x.clone().narrow(3, 0, half);
         let x2 = x.clone().narrow(3, half, half);
@@ -90,5 +106,28 @@ mod tests {
             .max()
             .into_scalar::<f32>();
         assert!(first < 1e-6);
+    }
+
+    /// The fused rotation (flex) against the composed one, values and gradients.
+    #[test]
+    fn the_fused_rotation_matches_the_composed_one() {
+        use crate::test_util::{max_abs_difference, value_and_grad};
+        let device = Device::flex().autodiff();
+        let normal = burn::tensor::Distribution::Normal(0.0, 1.0);
+        let x = Tensor::<4>::random([2, 3, 5, 8], normal, &device);
+        let w = Tensor::<4>::random([2, 3, 5, 8], normal, &device);
+        let positions = Tensor::<2, Int>::from_ints([[0, 1, 2, 9, 40], [3, 3, 7, 8, 100]], &device);
+        let rotary = Rotary::new(positions, 8, 10000.0);
+        assert!(rotary.tables.is_some(), "flex takes the fused rotation");
+        let (fused, fused_grad) = value_and_grad(|x| rotary.apply(x), &x, &w);
+        let (composed, composed_grad) = value_and_grad(|x| rotary.apply_composed(x), &x, &w);
+        let (value_error, grad_error) = (
+            max_abs_difference(&fused, &composed),
+            max_abs_difference(&fused_grad, &composed_grad),
+        );
+        println!(
+            "max |difference| fused - composed: values {value_error:e}, gradients {grad_error:e}"
+        );
+        assert!(value_error < 1e-6 && grad_error < 1e-6);
     }
 }

@@ -5,7 +5,7 @@
 
 use burn::prelude::*;
 
-use super::{FusedUnary, apply};
+use super::{FusedUnary, Saved, apply};
 use crate::activation::{CUBIC, TWO_SQRT_2_OVER_PI, gelu_tanh_composed};
 
 #[derive(Clone, Copy, Debug)]
@@ -21,17 +21,17 @@ fn gate(x: f32) -> f32 {
 }
 
 impl FusedUnary for GeluTanh {
-    const SAVES_OUTPUT: bool = false;
+    const SAVES: Saved = Saved::Input;
 
     fn row_len(shape: &[usize]) -> usize {
         shape.iter().product()
     }
 
-    fn forward(x: &[f32], out: &mut Vec<f32>) {
+    fn forward(&self, _row: usize, x: &[f32], out: &mut Vec<f32>) {
         out.extend(x.iter().map(|&x| x * gate(x)));
     }
 
-    fn backward(x: &[f32], grad: &[f32], out: &mut Vec<f32>) {
+    fn backward(&self, _row: usize, x: &[f32], grad: &[f32], out: &mut Vec<f32>) {
         let k = TWO_SQRT_2_OVER_PI as f32;
         let k3 = 3.0 * k * CUBIC as f32;
         out.extend(x.iter().zip(grad).map(|(&x, &g)| {

@@ -1,6 +1,7 @@
-//! Fused CPU kernels, with their own backward passes, for the two elementwise chains that
-//! dominate a small model's training step on Burn's flex backend: the attention softmax
-//! and the tanh-GELU of every MLP.
+//! Fused CPU kernels, with their own backward passes, for the elementwise chains that
+//! dominate a small model's training step on Burn's flex backend: the attention softmax,
+//! the tanh-GELU of every MLP, the RMS normalisation before every block and the rotary
+//! position embedding of every query and key.
 //!
 //! Why by hand: Burn's autodiff builds both from primitive operations (softmax from
 //! max / sub / exp / sum / div, the GELU from five products and a sigmoid), each a pass
@@ -12,7 +13,7 @@
 //! The fused path is taken for `f32` tensors on flex, with or without autodiff (the
 //! default checkpointing strategy). Every other backend, dtype or strategy gets the same
 //! function composed from Burn's operations, so the results agree everywhere to f32
-//! rounding (tested in [`gelu`] and [`softmax`]).
+//! rounding (tested in [`gelu`], [`rms`], [`rotary`] and [`softmax`]).
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
@@ -23,48 +24,74 @@ use burn::prelude::*;
 use burn::tensor::DType;
 
 pub mod gelu;
+pub mod rms;
+pub mod rotary;
 pub mod softmax;
 
 /// Flex's float tensor primitive.
 type FlexTensor = burn::backend::tensor::FloatTensor<Flex>;
 
-/// A unary function with a hand-written backward, evaluated on contiguous `f32` data.
-trait FusedUnary: Copy + Send + Sync + std::fmt::Debug + 'static {
-    /// Whether the backward needs the forward's output (else its input).
-    const SAVES_OUTPUT: bool;
+/// What a fused function's backward pass needs from its forward pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Saved {
+    Input,
+    Output,
+    /// A linear function: the backward needs neither.
+    Nothing,
+}
+
+/// A unary function with a hand-written backward, evaluated row by row on contiguous
+/// `f32` data.
+trait FusedUnary: Clone + Send + Sync + std::fmt::Debug + 'static {
+    /// What [`FusedUnary::backward`] receives as `saved`.
+    const SAVES: Saved;
     /// Length of the rows the function works on (1 for elementwise functions).
     fn row_len(shape: &[usize]) -> usize;
-    /// Appends `f(x)` of one row to `out` (appending rather than writing into a zeroed
-    /// buffer: the zeroing pass showed in the profile).
-    fn forward(x: &[f32], out: &mut Vec<f32>);
-    /// Appends `grad * f'(x)` of one row to `out`, from the saved input or output.
-    fn backward(saved: &[f32], grad: &[f32], out: &mut Vec<f32>);
+    /// Appends `f(x)` of row number `row` to `out` (appending rather than writing into a
+    /// zeroed buffer: the zeroing pass showed in the profile).
+    fn forward(&self, row: usize, x: &[f32], out: &mut Vec<f32>);
+    /// Appends `grad * f'(x)` of row number `row` to `out`, from the saved input or
+    /// output of that row (empty for [`Saved::Nothing`]).
+    fn backward(&self, row: usize, saved: &[f32], grad: &[f32], out: &mut Vec<f32>);
 }
 
 /// Applies `K` row by row to a flex tensor.
-fn map_rows<K: FusedUnary>(x: &FlexTensor) -> FlexTensor {
+fn map_rows<K: FusedUnary>(kernel: &K, x: &FlexTensor) -> FlexTensor {
     let x = x.to_contiguous();
     let shape: Vec<usize> = x.layout().shape().to_vec();
-    let row = K::row_len(&shape).max(1);
+    let row_len = K::row_len(&shape).max(1);
     let input: &[f32] = x.storage();
     let mut out = Vec::with_capacity(input.len());
-    for x in input.chunks(row) {
-        K::forward(x, &mut out);
+    for (row, x) in input.chunks(row_len).enumerate() {
+        kernel.forward(row, x, &mut out);
     }
     FlexTensor::from_data(TensorData::new(out, shape))
 }
 
 /// `grad * f'(saved)` row by row.
-fn backward_rows<K: FusedUnary>(saved: &FlexTensor, grad: &FlexTensor) -> FlexTensor {
-    let saved = saved.to_contiguous();
+fn backward_rows<K: FusedUnary>(
+    kernel: &K,
+    saved: Option<&FlexTensor>,
+    grad: &FlexTensor,
+) -> FlexTensor {
     let grad = grad.to_contiguous();
-    let shape: Vec<usize> = saved.layout().shape().to_vec();
-    let row = K::row_len(&shape).max(1);
-    let saved_data: &[f32] = saved.storage();
+    let shape: Vec<usize> = grad.layout().shape().to_vec();
+    let row_len = K::row_len(&shape).max(1);
     let grad_data: &[f32] = grad.storage();
-    let mut out = Vec::with_capacity(saved_data.len());
-    for (s, g) in saved_data.chunks(row).zip(grad_data.chunks(row)) {
-        K::backward(s, g, &mut out);
+    let mut out = Vec::with_capacity(grad_data.len());
+    match saved.map(FlexTensor::to_contiguous) {
+        Some(saved) => {
+            let saved_data: &[f32] = saved.storage();
+            let rows = saved_data.chunks(row_len).zip(grad_data.chunks(row_len));
+            for (row, (s, g)) in rows.enumerate() {
+                kernel.backward(row, s, g, &mut out);
+            }
+        }
+        None => {
+            for (row, g) in grad_data.chunks(row_len).enumerate() {
+                kernel.backward(row, &[], g, &mut out);
+            }
+        }
     }
     FlexTensor::from_data(TensorData::new(out, shape))
 }
@@ -74,12 +101,12 @@ fn backward_rows<K: FusedUnary>(saved: &FlexTensor, grad: &FlexTensor) -> FlexTe
 struct FusedNode<K>(K);
 
 impl<K: FusedUnary> Backward<Flex, 1> for FusedNode<K> {
-    type State = FlexTensor;
+    type State = Option<FlexTensor>;
 
-    fn backward(self, ops: Ops<FlexTensor, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let saved = ops.state;
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let (kernel, saved) = (self.0, ops.state);
         unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
-            backward_rows::<K>(&saved, &grad)
+            backward_rows(&kernel, saved.as_ref(), &grad)
         });
     }
 }
@@ -90,17 +117,17 @@ fn forward_autodiff<K: FusedUnary>(
     x: burn::backend::tensor::FloatTensor<Autodiff<Flex>>,
 ) -> burn::backend::tensor::FloatTensor<Autodiff<Flex>> {
     let (primitive, node) = x.into_parts();
-    let output = map_rows::<K>(&primitive);
+    let output = map_rows(&kernel, &primitive);
     match FusedNode(kernel)
         .prepare::<NoCheckpointing>([node])
         .compute_bound()
         .stateful()
     {
         OpsKind::Tracked(prep) => {
-            let state = if K::SAVES_OUTPUT {
-                output.clone()
-            } else {
-                primitive
+            let state = match K::SAVES {
+                Saved::Input => Some(primitive),
+                Saved::Output => Some(output.clone()),
+                Saved::Nothing => None,
             };
             prep.finish(state, output)
         }
@@ -119,7 +146,8 @@ pub enum Route {
     Composed,
 }
 
-/// The route `x` takes through [`gelu::gelu_tanh`] and [`softmax::softmax_last`].
+/// The route `x` takes through the fused functions ([`gelu::gelu_tanh`],
+/// [`softmax::softmax_last`], [`rms::rms_normalize`], [`rotary::rotate`]).
 pub fn route<const D: usize>(x: &Tensor<D>) -> Route {
     if x.dtype() != DType::F32 {
         Route::Composed
@@ -145,7 +173,7 @@ fn apply<K: FusedUnary, const D: usize>(
         }
         Route::Fused => {
             let p = x.try_into_primitive::<Flex>().expect("routed");
-            Tensor::from_primitive::<Flex>(map_rows::<K>(&p))
+            Tensor::from_primitive::<Flex>(map_rows(&kernel, &p))
         }
         Route::Composed => composed(x),
     }

@@ -3,19 +3,19 @@
 
 use burn::prelude::*;
 
-use super::{FusedUnary, apply};
+use super::{FusedUnary, Saved, apply};
 
 #[derive(Clone, Copy, Debug)]
 struct SoftmaxLast;
 
 impl FusedUnary for SoftmaxLast {
-    const SAVES_OUTPUT: bool = true;
+    const SAVES: Saved = Saved::Output;
 
     fn row_len(shape: &[usize]) -> usize {
         shape.last().copied().unwrap_or(1)
     }
 
-    fn forward(x: &[f32], out: &mut Vec<f32>) {
+    fn forward(&self, _row: usize, x: &[f32], out: &mut Vec<f32>) {
         // Clamped as Burn's attention does, so that a row masked everywhere with -inf
         // gives zeros rather than NaN.
         let max = x.iter().fold(f32::MIN, |m, &v| m.max(v));
@@ -28,7 +28,7 @@ impl FusedUnary for SoftmaxLast {
         }
     }
 
-    fn backward(y: &[f32], grad: &[f32], out: &mut Vec<f32>) {
+    fn backward(&self, _row: usize, y: &[f32], grad: &[f32], out: &mut Vec<f32>) {
         let dot: f32 = y.iter().zip(grad).map(|(y, g)| y * g).sum();
         out.extend(y.iter().zip(grad).map(|(&y, &g)| y * (g - dot)));
     }
@@ -44,23 +44,8 @@ pub fn softmax_last<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_util::max_abs_difference;
+    use crate::test_util::{max_abs_difference, value_and_grad};
     use burn::tensor::Distribution;
-
-    /// Values and input gradients of `f(x) . w` for a fixed weighting `w`.
-    fn value_and_grad(
-        f: fn(Tensor<3>) -> Tensor<3>,
-        x: &Tensor<3>,
-        w: &Tensor<3>,
-    ) -> (Vec<f32>, Vec<f32>) {
-        let x = x.clone().require_grad();
-        let y = f(x.clone());
-        let grad = x.grad(&(y.clone() * w.clone()).sum().backward()).unwrap();
-        (
-            y.into_data().try_to_vec().unwrap(),
-            grad.into_data().try_to_vec().unwrap(),
-        )
-    }
 
     #[test]
     fn matches_burns_softmax_and_its_gradient() {

@@ -2,7 +2,7 @@
 
 use burn::prelude::*;
 
-use crate::fused::softmax::softmax_last;
+use crate::fused::softmax::{masked_softmax_last, softmax_last};
 
 /// `[batch, seq, heads * head_dim]` -> `[batch, heads, seq, head_dim]`.
 pub fn split_heads(x: Tensor<3>, heads: usize, head_dim: usize) -> Tensor<4> {
@@ -39,8 +39,8 @@ const MASKED_SCORE: f32 = f32::MIN;
 /// Written out rather than Burn's `attention` module op: on autodiff backends that op is
 /// composed of a dozen primitive operations on the `[batch, heads, seq_q, seq_k]` scores
 /// (a tracked max with indices, clamps, exp, sum, div), while here the scale goes on the
-/// smaller queries, the mask is one broadcast addition and the softmax is fused
-/// ([`softmax_last`]).
+/// smaller queries and the softmax is fused: on flex the mask goes into the softmax
+/// ([`masked_softmax_last`]), elsewhere it is one broadcast addition of a bias.
 ///
 /// # Shapes
 /// - q: `[batch, heads, seq_q, head_dim]`; k, v: `[batch, heads, seq_k, head_dim]`
@@ -53,15 +53,15 @@ pub fn attend(
 ) -> Tensor<4> {
     let scale = (q.dims()[3] as f64).sqrt().recip();
     let scores = (q * scale).matmul(k.swap_dims(2, 3));
-    let scores = match mask {
-        Some(mask) => {
+    let weights = match mask {
+        Some(mask) => masked_softmax_last(scores, mask, |scores, mask| {
             let bias =
                 Tensor::<4>::zeros(mask.dims(), &mask.device()).mask_fill(mask, MASKED_SCORE);
-            scores + bias
-        }
-        None => scores,
+            softmax_last(scores + bias)
+        }),
+        None => softmax_last(scores),
     };
-    softmax_last(scores).matmul(v)
+    weights.matmul(v)
 }
 
 #[cfg(test)]

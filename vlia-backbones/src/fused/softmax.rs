@@ -1,12 +1,45 @@
 //! Softmax over the last dimension, fused: one pass forward (max, exponentials and their
-//! sum, normalisation, per row) and one backward, `dx = y * (dy - sum(dy * y))`.
+//! sum, normalisation, per row) and one backward, `dx = y * (dy - sum(dy * y))`. With a
+//! mask, masked entries get probability 0 directly (no float bias tensor is built and
+//! added), and their gradient is 0 since `y` is.
+
+use std::sync::Arc;
 
 use burn::prelude::*;
 
-use super::{FusedUnary, Saved, apply};
+use super::{FusedUnary, Route, Saved, apply, route};
 
-#[derive(Clone, Copy, Debug)]
-struct SoftmaxLast;
+/// A boolean mask (`true` = masked) broadcast over the rows of `[batch, heads, q, k]`
+/// scores: its own batch and head dimensions are 1 or the scores'.
+#[derive(Debug)]
+struct RowMask {
+    masked: Vec<bool>,
+    /// The mask's batch and head sizes.
+    batch: usize,
+    heads: usize,
+    /// The scores' head count and query length.
+    score_heads: usize,
+    queries: usize,
+}
+
+impl RowMask {
+    /// The mask row of score row number `row`.
+    #[inline]
+    fn row(&self, row: usize, len: usize) -> &[bool] {
+        let q = row % self.queries;
+        let h = (row / self.queries) % self.score_heads;
+        let b = row / (self.queries * self.score_heads);
+        let b = if self.batch == 1 { 0 } else { b };
+        let h = if self.heads == 1 { 0 } else { h };
+        let start = ((b * self.heads + h) * self.queries + q) * len;
+        &self.masked[start..start + len]
+    }
+}
+
+#[derive(Clone, Debug)]
+struct SoftmaxLast {
+    mask: Option<Arc<RowMask>>,
+}
 
 impl FusedUnary for SoftmaxLast {
     const SAVES: Saved = Saved::Output;
@@ -15,13 +48,28 @@ impl FusedUnary for SoftmaxLast {
         shape.last().copied().unwrap_or(1)
     }
 
-    fn forward(&self, _row: usize, x: &[f32], out: &mut Vec<f32>) {
-        // Clamped as Burn's attention does, so that a row masked everywhere with -inf
-        // gives zeros rather than NaN.
-        let max = x.iter().fold(f32::MIN, |m, &v| m.max(v));
+    fn forward(&self, row: usize, x: &[f32], out: &mut Vec<f32>) {
         let start = out.len();
-        out.extend(x.iter().map(|&v| (v - max).exp()));
+        match &self.mask {
+            None => {
+                // Clamped as Burn's attention does, so that a row masked everywhere with
+                // -inf gives zeros rather than NaN.
+                let max = x.iter().fold(f32::MIN, |m, &v| m.max(v));
+                out.extend(x.iter().map(|&v| (v - max).exp()));
+            }
+            Some(mask) => {
+                let masked = mask.row(row, x.len());
+                let kept = || x.iter().zip(masked).filter(|(_, m)| !**m).map(|(v, _)| *v);
+                let max = kept().fold(f32::MIN, f32::max);
+                out.extend(
+                    x.iter()
+                        .zip(masked)
+                        .map(|(&v, &m)| if m { 0.0 } else { (v - max).exp() }),
+                );
+            }
+        }
         let row = &mut out[start..];
+        // A fully masked row sums to 0 and stays all zeros.
         let inv = 1.0 / row.iter().sum::<f32>().max(f32::MIN_POSITIVE);
         for o in row {
             *o *= inv;
@@ -36,9 +84,45 @@ impl FusedUnary for SoftmaxLast {
 
 /// Softmax over the last dimension (fused on flex, see [`super`]).
 pub fn softmax_last<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    apply(SoftmaxLast, x, |x| {
+    apply(SoftmaxLast { mask: None }, x, |x| {
         burn::tensor::activation::softmax(x, D - 1)
     })
+}
+
+/// Softmax of attention scores `[batch, heads, q, k]` over the keys, with the entries
+/// where `mask` (`[batch or 1, heads or 1, q, k]`) is `true` left out. On flex the masked
+/// entries get exactly 0; elsewhere (`composed`) the caller adds a very negative bias,
+/// which agrees wherever a row keeps at least one key.
+pub fn masked_softmax_last(
+    scores: Tensor<4>,
+    mask: Tensor<4, Bool>,
+    composed: impl FnOnce(Tensor<4>, Tensor<4, Bool>) -> Tensor<4>,
+) -> Tensor<4> {
+    let [b, h, q, k] = scores.dims();
+    let [mb, mh, mq, mk] = mask.dims();
+    let broadcasts = (mb == b || mb == 1) && (mh == h || mh == 1) && (mq, mk) == (q, k);
+    if route(&scores) == Route::Composed || !broadcasts {
+        return composed(scores, mask);
+    }
+    let masked = match mask
+        .clone()
+        .into_data()
+        .convert::<bool>()
+        .try_to_vec::<bool>()
+    {
+        Ok(masked) => masked,
+        Err(_) => return composed(scores, mask),
+    };
+    let kernel = SoftmaxLast {
+        mask: Some(Arc::new(RowMask {
+            masked,
+            batch: mb,
+            heads: mh,
+            score_heads: h,
+            queries: q,
+        })),
+    };
+    apply(kernel, scores, move |scores| composed(scores, mask))
 }
 
 #[cfg(test)]
@@ -79,6 +163,40 @@ mod tests {
                 .enumerate()
                 .all(|(i, &p)| i % 7 != 3 || p == 0.0)
         );
+    }
+
+    /// The masked kernel against a bias added before the plain softmax, for masks that
+    /// broadcast over the batch, over the heads, or neither.
+    #[test]
+    fn masked_softmax_matches_an_added_bias_for_every_broadcast() {
+        let device = Device::flex().autodiff();
+        let shape = [2, 3, 5, 6];
+        let x = Tensor::<4>::random(shape, Distribution::Normal(0.0, 2.0), &device);
+        let w = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
+        for mask_shape in [[2, 1, 5, 6], [1, 1, 5, 6], [2, 3, 5, 6]] {
+            let n: usize = mask_shape.iter().product();
+            // Every row keeps key 0.
+            let masked = (0..n).map(|i| i % 6 != 0 && (i * 7) % 5 < 2).collect();
+            let mask = Tensor::<4, Bool>::from_bool(TensorData::new(masked, mask_shape), &device);
+            let biased = |x: Tensor<4>, mask: Tensor<4, Bool>| {
+                let bias = Tensor::<4>::zeros(mask.dims(), &device).mask_fill(mask, f32::MIN);
+                softmax_last(x + bias)
+            };
+            let (fused, fused_grad) = value_and_grad(
+                |x| masked_softmax_last(x, mask.clone(), |_, _| panic!("flex is fused")),
+                &x,
+                &w,
+            );
+            let (composed, composed_grad) = value_and_grad(|x| biased(x, mask.clone()), &x, &w);
+            let errors = (
+                max_abs_difference(&fused, &composed),
+                max_abs_difference(&fused_grad, &composed_grad),
+            );
+            assert!(
+                errors.0 < 1e-6 && errors.1 < 1e-6,
+                "mask {mask_shape:?}: {errors:?}"
+            );
+        }
     }
 
     #[test]

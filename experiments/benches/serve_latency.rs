@@ -89,8 +89,8 @@ fn bench(preset: &str) {
     let setup = RunSetup::new(&config, &registry).unwrap();
     let device = burn::prelude::Device::flex();
     let model = setup.init_model(&device).unwrap();
-    let mut world = setup.generate_world(&ProgressOutput::Hidden).unwrap();
-    let stats = setup.norm_stats(&mut world).unwrap();
+    let world = setup.generate_world(&ProgressOutput::Hidden).unwrap();
+    let stats = setup.norm_stats(&mut setup.sources(world)).unwrap();
     let options = ServeOptions::default();
     let frame = encode(&request());
     let (mut local_policy, local_spec, _) =

@@ -10,6 +10,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use vlia_backbones::tokenizer::WordTokenizer;
 use vlia_core::config::{ExperimentConfig, IntentionEmbedding};
 use vlia_core::normalization::DatasetStats;
+use vlia_core::sample_source::TrainingSources;
 use vlia_core::sample_transform::{DeltaMasks, SampleTransform, apply_deltas};
 use vlia_core::{ActionMask, Embodiment, Registry};
 use vlia_heads::model_config::{vlia_config, vlia_settings};
@@ -127,15 +128,24 @@ impl RunSetup {
         Ok(generated?)
     }
 
+    /// `world`'s demonstrations as this run's training sources (robot samples in the
+    /// run's robot layout).
+    pub fn sources(&self, world: GazeWorld) -> TrainingSources {
+        world.into_sources(self.robot.clone())
+    }
+
     /// Normalisation statistics of every source the run trains on (every 4th frame), of
     /// the actions as training sees them (deltas when `data.delta_actions`).
-    pub fn norm_stats(&self, world: &mut GazeWorld) -> Result<DatasetStats> {
+    pub fn norm_stats(&self, sources: &mut TrainingSources) -> Result<DatasetStats> {
         let masks = self.delta_masks();
-        Ok(world.norm_stats(
-            self.robot.as_ref(),
+        Ok(DatasetStats::of_sources(
+            &mut [
+                sources.posttrain_human.as_mut(),
+                sources.robot.as_mut(),
+                sources.pretrain_human.as_mut(),
+            ],
             self.config.model.horizon,
             4,
-            true,
             &|sample| apply_deltas(&masks, sample),
         )?)
     }

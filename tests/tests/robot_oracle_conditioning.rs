@@ -12,7 +12,8 @@ use vlia_sim::eval::oracle_intention;
 use vlia_sim::sim::{RobotSim, SimConfig};
 use vlia_sim::world::GazeWorld;
 
-fn data(robot_intention: &str) -> TrainingData {
+/// The training data of a robot-only run, and the world it draws from.
+fn data(robot_intention: &str) -> (TrainingData, GazeWorld) {
     let text = format!(
         r#"
 [run]
@@ -44,12 +45,13 @@ robot_demos = 3
 "#
     );
     let (setup, world, stats) = common::gazeworld_run(&text);
-    TrainingData::new(&setup, world, stats).unwrap()
+    let data = TrainingData::new(&setup, setup.sources(world.clone()), stats).unwrap();
+    (data, world)
 }
 
 #[test]
 fn robot_samples_are_conditioned_on_the_oracle_but_never_labelled() {
-    let mut oracle = data("oracle");
+    let (mut oracle, world) = data("oracle");
     let batch = oracle
         .batch(Phase::Posttrain, 16, &mut StdRng::seed_from_u64(3))
         .unwrap();
@@ -63,7 +65,6 @@ fn robot_samples_are_conditioned_on_the_oracle_but_never_labelled() {
     }
 
     // At a demo's first frame the oracle is the instructed object's projection.
-    let world = &oracle.world;
     let demo = &world.robot[0];
     let sim = RobotSim::new(
         demo.scene.clone(),
@@ -88,7 +89,7 @@ fn robot_samples_are_conditioned_on_the_oracle_but_never_labelled() {
         .unwrap();
     assert!(world.robot_oracle(0, last).unwrap().distance(plate) < 1e-3);
 
-    let mut predicted = data("predicted");
+    let (mut predicted, _) = data("predicted");
     let batch = predicted
         .batch(Phase::Posttrain, 16, &mut StdRng::seed_from_u64(3))
         .unwrap();

@@ -11,7 +11,8 @@
 //! - normalisation statistics ([`normalization`]); training building blocks: synchronised
 //!   image + gaze augmentation ([`augment`]), the human:robot mixture ([`mixture`]), the
 //!   learning-rate schedule ([`lr_schedule`]), global-norm clipping ([`grad_clip`]);
-//! - samples on disk ([`sample_store`]);
+//! - where training samples come from ([`sample_source`]) and samples on disk
+//!   ([`sample_store`]);
 //! - the plug-in traits: [`Embodiment`] with its [`Registry`], and the model-side
 //!   [`IntentionHead`], [`Backbone`], [`ActionExpert`], [`Policy`] ([`model_traits`]);
 //! - experiment configs with located, actionable errors ([`config`], [`config_load`]),
@@ -45,6 +46,7 @@ pub mod normalization;
 pub mod registry;
 pub mod rotation;
 pub mod sample;
+pub mod sample_source;
 pub mod sample_store;
 pub mod sample_transform;
 
@@ -61,3 +63,4 @@ pub use image::Image;
 pub use model_traits::{ActionExpert, Backbone, IntentionHead, Policy, PolicyError, PolicyOutput};
 pub use registry::Registry;
 pub use sample::{Observation, Sample};
+pub use sample_source::{SampleSource, TrainingSources};

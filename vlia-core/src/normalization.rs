@@ -9,8 +9,11 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use crate::action_layout::UNIFIED_DIM;
 use crate::error::{CoreError, Result};
 use crate::io::atomic_write;
+use crate::sample::Sample;
+use crate::sample_source::SampleSource;
 
 /// Scales (std, or half the q01..q99 range) below this are treated as 1.
 pub const MIN_SCALE: f32 = 1e-4;
@@ -201,8 +204,53 @@ impl DatasetStats {
         })
     }
 
+    /// Statistics of states and actions per embodiment over every `stride`-th frame of
+    /// `sources`, taken after `prepare` (e.g. turning actions into deltas) as training
+    /// will see them. Only real dimensions count: the embodiment's action mask, and for
+    /// humans the present hand (the samples' loss masks).
+    pub fn of_sources(
+        sources: &mut [&mut dyn SampleSource],
+        horizon: usize,
+        stride: usize,
+        prepare: &dyn Fn(&mut Sample),
+    ) -> Result<Self> {
+        let mut builders: BTreeMap<String, (NormStatsBuilder, NormStatsBuilder)> = BTreeMap::new();
+        for source in sources.iter_mut() {
+            for (episode, n) in source.episode_lengths().into_iter().enumerate() {
+                for t in (0..n).step_by(stride.max(1)) {
+                    let mut sample = source.sample(episode, t, horizon)?;
+                    prepare(&mut sample);
+                    let (state, action) =
+                        builders
+                            .entry(sample.embodiment.clone())
+                            .or_insert_with(|| {
+                                (
+                                    NormStatsBuilder::new(UNIFIED_DIM),
+                                    NormStatsBuilder::new(UNIFIED_DIM),
+                                )
+                            });
+                    state.push(&sample.state, &sample.loss_mask(0).0)?;
+                    for (step, a) in sample.actions.iter().enumerate() {
+                        action.push(a, &sample.loss_mask(step).0)?;
+                    }
+                }
+            }
+        }
+        let embodiments = builders
+            .into_iter()
+            .map(|(name, (state, action))| {
+                let stats = EmbodimentStats {
+                    state: state.finish(),
+                    action: action.finish(),
+                };
+                (name, stats)
+            })
+            .collect();
+        Ok(DatasetStats { embodiments })
+    }
+
     /// Normalises a training sample's state and actions with its embodiment's statistics.
-    pub fn normalize_sample(&self, mode: NormMode, sample: &mut crate::Sample) -> Result<()> {
+    pub fn normalize_sample(&self, mode: NormMode, sample: &mut Sample) -> Result<()> {
         let stats = self.get(&sample.embodiment)?;
         stats.state.normalize(mode, &mut sample.state)?;
         for action in &mut sample.actions {

@@ -20,6 +20,7 @@ pub mod render;
 pub mod robot_demo;
 pub mod scene;
 pub mod sim;
+pub mod sources;
 pub mod steering;
 pub mod world;
 pub mod world_preview;

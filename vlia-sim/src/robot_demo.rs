@@ -5,11 +5,13 @@
 
 use nalgebra::Point3;
 
-use vlia_core::{Embodiment, GazeLabel, HandMask, Image, LayoutKind, Policy, Result, Sample};
+use vlia_core::{
+    Embodiment, GazeLabel, GazePoint, HandMask, Image, LayoutKind, Policy, Result, Sample,
+};
 use vlia_embodiments::aloha::Aloha;
 
 use crate::bodies::{aloha_bodies, scene_bodies};
-use crate::eval::{ClosedLoopConfig, observe};
+use crate::eval::{ClosedLoopConfig, observe, project_oracle};
 use crate::expert::ScriptedExpert;
 use crate::render::Renderer;
 use crate::scene::{Scene, Split};
@@ -80,6 +82,28 @@ impl RobotDemo {
         let mut bodies = scene_bodies(&self.scene, &frame.object_positions);
         bodies.extend(aloha_bodies(aloha, &frame.state));
         renderer.render(&self.scene.stage(), &bodies, &aloha.rig().world_from_camera)
+    }
+
+    /// The oracle intention at frame `t`: where the head camera sees the instructed
+    /// object, or the plate once the object has left its spot (it is held or placed), as
+    /// a person's eyes would look.
+    pub fn oracle_intention(
+        &self,
+        t: usize,
+        aloha: &Aloha,
+        renderer: &Renderer,
+    ) -> Option<GazePoint> {
+        let frame = &self.frames[t.min(self.frames.len().saturating_sub(1))];
+        let target = self.scene.target;
+        let moved =
+            (frame.object_positions[target] - self.scene.objects[target].position).norm() > 1e-3;
+        project_oracle(
+            aloha,
+            renderer,
+            frame.object_positions[target],
+            self.scene.plate,
+        )
+        .looked_at(moved)
     }
 
     /// The training sample at frame `t`: state at `t`, the next `horizon` commands (the

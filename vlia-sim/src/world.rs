@@ -5,13 +5,10 @@
 
 use vlia_core::camera::PinholeIntrinsics;
 use vlia_core::config::WorldConfig;
-use vlia_core::normalization::{DatasetStats, EmbodimentStats, NormStatsBuilder};
-use vlia_core::{
-    CoreError, Embodiment, GazePoint, ImageSize, Result, Sample, UNIFIED_DIM, UnifiedVector,
-};
+use vlia_core::{CoreError, Embodiment, GazePoint, ImageSize, Result, Sample, UnifiedVector};
 use vlia_embodiments::aloha::Aloha;
 
-use crate::eval::{ClosedLoopConfig, project_oracle};
+use crate::eval::ClosedLoopConfig;
 use crate::human_demo::{HumanClip, HumanDemoConfig, generate_clip_in};
 use crate::render::Renderer;
 use crate::robot_demo::{RobotDemo, record_robot_demo};
@@ -34,14 +31,14 @@ pub struct PreparedClip {
 }
 
 /// The generated demonstrations of one `[world]` config.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct GazeWorld {
     pub config: WorldConfig,
     pub on_task: Vec<PreparedClip>,
     pub wild: Vec<PreparedClip>,
     pub robot: Vec<RobotDemo>,
-    renderer: Renderer,
-    aloha: Aloha,
+    pub(crate) renderer: Renderer,
+    pub(crate) aloha: Aloha,
 }
 
 /// Seeds of the two human sources are offset so that they never share a scene.
@@ -173,22 +170,12 @@ impl GazeWorld {
         }
     }
 
-    /// The oracle intention of robot demo `index` at frame `t`: where the head camera
-    /// sees the instructed object, or the plate once the object has left its spot (it is
-    /// held or placed), as a person's eyes would look.
+    /// The oracle intention of robot demo `index` at frame `t` (see
+    /// [`RobotDemo::oracle_intention`]).
     pub fn robot_oracle(&self, index: usize, t: usize) -> Option<GazePoint> {
-        let demo = self.robot.get(index)?;
-        let frame = &demo.frames[t.min(demo.frames.len().saturating_sub(1))];
-        let target = demo.scene.target;
-        let moved =
-            (frame.object_positions[target] - demo.scene.objects[target].position).norm() > 1e-3;
-        project_oracle(
-            &self.aloha,
-            &self.renderer,
-            frame.object_positions[target],
-            demo.scene.plate,
-        )
-        .looked_at(moved)
+        self.robot
+            .get(index)?
+            .oracle_intention(t, &self.aloha, &self.renderer)
     }
 
     /// Every `stride`-th sample of a source, in order.
@@ -208,61 +195,5 @@ impl GazeWorld {
             }
         }
         Ok(out)
-    }
-}
-
-impl GazeWorld {
-    /// Normalisation statistics of states and actions per embodiment, over every
-    /// `stride`-th frame of the sources training uses (`wild` too when `include_wild`),
-    /// after `prepare` (e.g. turning actions into deltas) as training will see them.
-    /// Only real dimensions count: the embodiment's action mask, and for humans the
-    /// present hand.
-    pub fn norm_stats(
-        &mut self,
-        robot: &dyn Embodiment,
-        horizon: usize,
-        stride: usize,
-        include_wild: bool,
-        prepare: &dyn Fn(&mut Sample),
-    ) -> Result<DatasetStats> {
-        let mut builders: std::collections::BTreeMap<String, (NormStatsBuilder, NormStatsBuilder)> =
-            Default::default();
-        let mut sources = vec![Source::HumanOnTask, Source::Robot];
-        if include_wild {
-            sources.push(Source::HumanWild);
-        }
-        for source in sources {
-            let lengths = self.frames(source);
-            for (index, n) in lengths.into_iter().enumerate() {
-                for t in (0..n).step_by(stride.max(1)) {
-                    let mut sample = self.sample(source, index, t, horizon, robot)?;
-                    prepare(&mut sample);
-                    let (state, action) =
-                        builders
-                            .entry(sample.embodiment.clone())
-                            .or_insert_with(|| {
-                                (
-                                    NormStatsBuilder::new(UNIFIED_DIM),
-                                    NormStatsBuilder::new(UNIFIED_DIM),
-                                )
-                            });
-                    state.push(&sample.state, &sample.loss_mask(0).0)?;
-                    for (step, a) in sample.actions.iter().enumerate() {
-                        action.push(a, &sample.loss_mask(step).0)?;
-                    }
-                }
-            }
-        }
-        let mut stats = DatasetStats::default();
-        for (name, (state, action)) in builders {
-            stats.embodiments.insert(
-                name,
-                EmbodimentStats {
-                    state: state.finish(),
-                    action: action.finish(),
-                },
-            );
-        }
-        Ok(stats)
     }
 }

@@ -1,9 +1,14 @@
 //! GazeWorld as a data source: samples from every source and normalisation statistics
 //! that only count real dimensions.
 
+use std::sync::Arc;
+
 use vlia_core::config::WorldConfig;
+use vlia_core::normalization::DatasetStats;
+use vlia_core::sample_source::SampleSource;
 use vlia_core::{Embodiment, LayoutKind};
 use vlia_embodiments::aloha::Aloha;
+use vlia_sim::human_demo::ClipPhase;
 use vlia_sim::world::{GazeWorld, Source};
 
 fn small_world() -> GazeWorld {
@@ -21,9 +26,18 @@ fn small_world() -> GazeWorld {
 
 #[test]
 fn statistics_count_only_real_dimensions() {
-    let mut world = small_world();
-    let robot = Aloha::new(LayoutKind::ZeroPad);
-    let stats = world.norm_stats(&robot, 16, 3, true, &|_| {}).unwrap();
+    let mut sources = small_world().into_sources(Arc::new(Aloha::new(LayoutKind::ZeroPad)));
+    let stats = DatasetStats::of_sources(
+        &mut [
+            sources.posttrain_human.as_mut(),
+            sources.robot.as_mut(),
+            sources.pretrain_human.as_mut(),
+        ],
+        16,
+        3,
+        &|_| {},
+    )
+    .unwrap();
     let aloha = stats.get("aloha").unwrap();
     assert!(aloha.action.count[..14].iter().all(|&c| c > 0));
     assert!(aloha.action.count[14..].iter().all(|&c| c == 0));
@@ -63,6 +77,48 @@ fn every_source_yields_valid_samples_in_both_robot_layouts() {
             .sample(Source::Robot, 99, 0, 8, &Aloha::new(LayoutKind::ZeroPad))
             .is_err()
     );
+}
+
+/// The training sources are the world's demonstrations, frame for frame: the same
+/// samples, intention frames and robot oracle.
+#[test]
+fn training_sources_yield_the_worlds_samples() {
+    let mut world = small_world();
+    let robot = Aloha::new(LayoutKind::Aligned);
+    let mut sources = world.clone().into_sources(Arc::new(robot.clone()));
+    let pairs: [(&mut dyn SampleSource, Source); 3] = [
+        (sources.pretrain_human.as_mut(), Source::HumanWild),
+        (sources.posttrain_human.as_mut(), Source::HumanOnTask),
+        (sources.robot.as_mut(), Source::Robot),
+    ];
+    for (source, which) in pairs {
+        assert_eq!(source.episode_lengths(), world.frames(which), "{which:?}");
+        let mut intention_frames = 0;
+        for (episode, n) in world.frames(which).into_iter().enumerate() {
+            for t in (0..n).step_by(7) {
+                let ours = source.sample(episode, t, 8).unwrap();
+                let theirs = world.sample(which, episode, t, 8, &robot).unwrap();
+                assert_eq!(ours, theirs, "{which:?} episode {episode} frame {t}");
+                let intention = match which {
+                    Source::HumanWild => world.wild[episode].clip.phase(t) == ClipPhase::Intention,
+                    Source::HumanOnTask => {
+                        world.on_task[episode].clip.phase(t) == ClipPhase::Intention
+                    }
+                    Source::Robot => false,
+                };
+                assert_eq!(source.is_intention_frame(episode, t), intention);
+                intention_frames += usize::from(intention);
+                let oracle = (which == Source::Robot)
+                    .then(|| world.robot_oracle(episode, t))
+                    .flatten();
+                assert_eq!(source.oracle_intention(episode, t), oracle);
+            }
+        }
+        if which != Source::Robot {
+            assert!(intention_frames > 0, "{which:?} has intention frames");
+        }
+        assert!(source.sample(99, 0, 8).is_err(), "{}", source.describe());
+    }
 }
 
 #[test]

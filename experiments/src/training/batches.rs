@@ -1,38 +1,33 @@
-//! Training batches from GazeWorld: which demonstrations a phase draws from, the
-//! human:robot mixture of post-training, synchronised augmentation and normalisation.
-
-use std::sync::Arc;
+//! Training batches from the run's [`TrainingSources`]: which source a phase draws from,
+//! the human:robot mixture of post-training, synchronised augmentation and normalisation.
 
 use rand::Rng;
 use vlia_core::augment::{AugmentConfig, Augmentation};
 use vlia_core::config::RobotIntention;
 use vlia_core::mixture::MixtureSampler;
 use vlia_core::normalization::DatasetStats;
+use vlia_core::sample_source::{TrainingSources, all_frames};
 use vlia_core::sample_transform::SampleTransform;
-use vlia_core::{Batch, Embodiment, GazeLabel};
-use vlia_sim::world::{GazeWorld, Source};
+use vlia_core::{Batch, GazeLabel};
 
 use crate::error::{ExperimentError, Result};
 use crate::run_setup::RunSetup;
 use crate::training::Phase;
 use crate::training::human_frames::HumanFrames;
 
-/// Every (demonstration, frame) of one source.
-fn frames_of(world: &GazeWorld, source: Source) -> Vec<(usize, usize)> {
-    world
-        .frames(source)
-        .into_iter()
-        .enumerate()
-        .flat_map(|(index, n)| (0..n).map(move |t| (index, t)))
-        .collect()
+/// The source a draw comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Role {
+    PretrainHuman,
+    PosttrainHuman,
+    Robot,
 }
 
 /// Draws normalised, augmented training batches.
 #[derive(Debug)]
 pub struct TrainingData {
-    pub world: GazeWorld,
+    sources: TrainingSources,
     pub stats: DatasetStats,
-    robot: Arc<dyn Embodiment>,
     horizon: usize,
     augment: Option<AugmentConfig>,
     transform: SampleTransform,
@@ -45,15 +40,15 @@ pub struct TrainingData {
 }
 
 impl TrainingData {
-    /// The batches of `setup`'s config from its `world`, normalised with `stats`.
-    pub fn new(setup: &RunSetup, world: GazeWorld, stats: DatasetStats) -> Result<Self> {
+    /// The batches of `setup`'s config from `sources`, normalised with `stats`.
+    pub fn new(setup: &RunSetup, sources: TrainingSources, stats: DatasetStats) -> Result<Self> {
         let config = &setup.config;
         let human_fraction = config.data.human_fraction;
         let needs_posttrain = config.train.steps > 0;
         let share = config.data.intention_share;
-        let wild = HumanFrames::new(&world.wild, share, "in-the-wild clips")?;
-        let on_task = HumanFrames::new(&world.on_task, share, "on-task clips")?;
-        let robot_frames = frames_of(&world, Source::Robot);
+        let wild = HumanFrames::new(sources.pretrain_human.as_ref(), share)?;
+        let on_task = HumanFrames::new(sources.posttrain_human.as_ref(), share)?;
+        let robot_frames = all_frames(sources.robot.as_ref());
         let posttrain_mixture = if needs_posttrain {
             Some(
                 MixtureSampler::new(&[
@@ -63,9 +58,11 @@ impl TrainingData {
                 ])
                 .map_err(|e| {
                     ExperimentError::Invalid(format!(
-                        "post-training mixes {} on-task human and {} robot frames at data.human_fraction = {human_fraction}: {e}",
+                        "post-training mixes {} frames of {} and {} of {} at data.human_fraction = {human_fraction}: {e}",
                         on_task.all_len(),
-                        robot_frames.len()
+                        sources.posttrain_human.describe(),
+                        robot_frames.len(),
+                        sources.robot.describe()
                     ))
                 })?,
             )
@@ -73,10 +70,9 @@ impl TrainingData {
             None
         };
         Ok(TrainingData {
-            world,
+            sources,
             transform: setup.transform(stats.clone()),
             stats,
-            robot: setup.robot.clone(),
             horizon: config.model.horizon,
             augment: config.data.augment,
             wild,
@@ -126,14 +122,14 @@ impl TrainingData {
         let mut samples = Vec::with_capacity(size);
         let mut given = Vec::with_capacity(size);
         for _ in 0..size {
-            let (source, (index, t)) = match phase {
+            let (role, (index, t)) = match phase {
                 Phase::Grounding => {
                     let frame = self.wild.draw_intention(rng).ok_or_else(|| {
                         ExperimentError::Invalid(
                             "grounding (train.grounding_steps) learns from the intention frames of the in-the-wild clips, and they have none: raise world.human_wild_clips".into(),
                         )
                     })?;
-                    (Source::HumanWild, frame)
+                    (Role::PretrainHuman, frame)
                 }
                 Phase::Pretrain => {
                     if self.wild.is_empty() {
@@ -141,25 +137,28 @@ impl TrainingData {
                             "pre-training needs in-the-wild human clips: set world.human_wild_clips above 0".into(),
                         ));
                     }
-                    (Source::HumanWild, self.wild.draw(rng))
+                    (Role::PretrainHuman, self.wild.draw(rng))
                 }
                 Phase::Posttrain => {
                     let mixture = self.posttrain_mixture.as_ref().ok_or_else(|| {
                         ExperimentError::Invalid("this run has no post-training data".into())
                     })?;
                     match mixture.draw(rng) {
-                        (0, _) => (Source::HumanOnTask, self.on_task.draw(rng)),
-                        (_, i) => (Source::Robot, self.robot_frames[i]),
+                        (0, _) => (Role::PosttrainHuman, self.on_task.draw(rng)),
+                        (_, i) => (Role::Robot, self.robot_frames[i]),
                     }
                 }
             };
-            let mut sample =
-                self.world
-                    .sample(source, index, t, self.horizon, self.robot.as_ref())?;
+            let source = match role {
+                Role::PretrainHuman => self.sources.pretrain_human.as_mut(),
+                Role::PosttrainHuman => self.sources.posttrain_human.as_mut(),
+                Role::Robot => self.sources.robot.as_mut(),
+            };
+            let mut sample = source.sample(index, t, self.horizon)?;
             // Robot frames have no gaze label, so a given (oracle) intention takes the
             // label's slot through the augmentation's geometry and is moved out after.
-            let hint = (source == Source::Robot && self.oracle_for_robot)
-                .then(|| self.world.robot_oracle(index, t))
+            let hint = (role == Role::Robot && self.oracle_for_robot)
+                .then(|| source.oracle_intention(index, t))
                 .flatten();
             if let Some(point) = hint {
                 sample.gaze = GazeLabel::valid(point);
@@ -171,7 +170,7 @@ impl TrainingData {
                 sample.gaze = gaze;
             }
             let hint = hint.and_then(|_| sample.gaze.valid.then_some(sample.gaze.point));
-            if source == Source::Robot {
+            if role == Role::Robot {
                 sample.gaze = GazeLabel::MISSING;
             }
             given.push(hint);

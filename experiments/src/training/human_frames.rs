@@ -3,15 +3,15 @@
 
 use rand::{Rng, RngExt};
 use vlia_core::mixture::MixtureSampler;
-use vlia_sim::human_demo::ClipPhase;
-use vlia_sim::world::PreparedClip;
+use vlia_core::sample_source::{SampleSource, all_frames};
 
 use crate::error::{ExperimentError, Result};
 
 /// A (clip index, frame) pair.
 pub type Frame = (usize, usize);
 
-/// Every frame of a human source, with its intention frames set apart.
+/// Every frame of a human source, with its intention frames set apart (as the source
+/// marks them).
 #[derive(Debug)]
 pub struct HumanFrames {
     /// Every frame in clip order; uniform draws index it.
@@ -23,27 +23,21 @@ pub struct HumanFrames {
 }
 
 impl HumanFrames {
-    /// The frames of `clips`; `what` names the source in messages.
-    pub fn new(clips: &[PreparedClip], intention_share: Option<f64>, what: &str) -> Result<Self> {
-        let mut all = Vec::new();
-        let (mut intention, mut rest) = (Vec::new(), Vec::new());
-        for (index, c) in clips.iter().enumerate() {
-            for t in 0..c.clip.frames.len() {
-                all.push((index, t));
-                if c.clip.phase(t) == ClipPhase::Intention {
-                    intention.push((index, t));
-                } else {
-                    rest.push((index, t));
-                }
-            }
-        }
+    /// The frames of `source`.
+    pub fn new(source: &dyn SampleSource, intention_share: Option<f64>) -> Result<Self> {
+        let all = all_frames(source);
+        let (intention, rest): (Vec<Frame>, Vec<Frame>) = all
+            .iter()
+            .copied()
+            .partition(|&(episode, t)| source.is_intention_frame(episode, t));
         let by_share = match intention_share {
             None => None,
             Some(share) => Some(
                 MixtureSampler::new(&[(share, intention.len()), (1.0 - share, rest.len())])
                     .map_err(|e| {
                         ExperimentError::Invalid(format!(
-                            "data.intention_share = {share} over the {what}: {} intention and {} other frames: {e}",
+                            "data.intention_share = {share} over {}: {} intention and {} other frames: {e}",
+                            source.describe(),
                             intention.len(),
                             rest.len()
                         ))
@@ -100,26 +94,32 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand::rngs::StdRng;
+    use std::sync::Arc;
+    use vlia_core::LayoutKind;
     use vlia_core::config::WorldConfig;
+    use vlia_embodiments::aloha::Aloha;
     use vlia_sim::world::GazeWorld;
 
-    fn clips() -> Vec<PreparedClip> {
+    /// GazeWorld's in-the-wild clips, `n` of them.
+    fn wild_clips(n: usize) -> Box<dyn SampleSource> {
         let config = WorldConfig {
-            human_wild_clips: 6,
+            human_wild_clips: n,
             human_on_task_clips: 0,
             robot_demos: 0,
             ..WorldConfig::default()
         };
-        GazeWorld::generate(&config, |_, _| {}).unwrap().wild
+        let world = GazeWorld::generate(&config, |_, _| {}).unwrap();
+        let robot = Arc::new(Aloha::new(LayoutKind::ZeroPad));
+        world.into_sources(robot).pretrain_human
     }
 
-    fn intention_share_of_draws(frames: &HumanFrames, clips: &[PreparedClip]) -> f64 {
+    fn intention_share_of_draws(frames: &HumanFrames, source: &dyn SampleSource) -> f64 {
         let mut rng = StdRng::seed_from_u64(3);
         let n = 20_000;
         let hits = (0..n)
             .filter(|_| {
                 let (i, t) = frames.draw(&mut rng);
-                clips[i].clip.phase(t) == ClipPhase::Intention
+                source.is_intention_frame(i, t)
             })
             .count();
         hits as f64 / n as f64
@@ -127,40 +127,37 @@ mod tests {
 
     #[test]
     fn a_share_sets_how_often_intention_frames_are_drawn() {
-        let clips = clips();
-        let uniform = HumanFrames::new(&clips, None, "wild clips").unwrap();
+        let clips = wild_clips(6);
+        let uniform = HumanFrames::new(clips.as_ref(), None).unwrap();
         let natural = uniform.natural_intention_share();
         assert!(natural > 0.05 && natural < 0.5, "natural share {natural}");
         // Uniform draws follow the natural share, a share overrides it (binomial sd at
         // 20,000 draws is < 0.004).
-        assert!((intention_share_of_draws(&uniform, &clips) - natural).abs() < 0.015);
+        assert!((intention_share_of_draws(&uniform, clips.as_ref()) - natural).abs() < 0.015);
         for share in [0.0, 0.5, 1.0] {
-            let shared = HumanFrames::new(&clips, Some(share), "wild clips").unwrap();
-            let got = intention_share_of_draws(&shared, &clips);
+            let shared = HumanFrames::new(clips.as_ref(), Some(share)).unwrap();
+            let got = intention_share_of_draws(&shared, clips.as_ref());
             assert!((got - share).abs() < 0.015, "share {share}: drew {got}");
         }
     }
 
     #[test]
     fn grounding_draws_only_intention_frames() {
-        let clips = clips();
-        let frames = HumanFrames::new(&clips, None, "wild clips").unwrap();
+        let clips = wild_clips(6);
+        let frames = HumanFrames::new(clips.as_ref(), None).unwrap();
         let mut rng = StdRng::seed_from_u64(4);
         let drawn: Vec<Frame> = (0..2_000)
             .map(|_| frames.draw_intention(&mut rng).unwrap())
             .collect();
-        assert!(
-            drawn
-                .iter()
-                .all(|&(i, t)| clips[i].clip.phase(t) == ClipPhase::Intention)
-        );
+        assert!(drawn.iter().all(|&(i, t)| clips.is_intention_frame(i, t)));
         // Uniform over all of them: with ~100 intention frames, 2,000 draws miss one with
         // probability ~100 * exp(-20).
         let distinct: std::collections::HashSet<_> = drawn.iter().collect();
         assert!(frames.intention.len() < 200, "{}", frames.intention.len());
         assert_eq!(distinct.len(), frames.intention.len());
+        let none = wild_clips(0);
         assert_eq!(
-            HumanFrames::new(&[], None, "wild clips")
+            HumanFrames::new(none.as_ref(), None)
                 .unwrap()
                 .draw_intention(&mut rng),
             None
@@ -169,8 +166,9 @@ mod tests {
 
     #[test]
     fn a_share_without_intention_frames_is_refused_by_name() {
-        let err = HumanFrames::new(&[], Some(0.5), "wild clips").unwrap_err();
+        let none = wild_clips(0);
+        let err = HumanFrames::new(none.as_ref(), Some(0.5)).unwrap_err();
         let text = err.to_string();
-        assert!(text.contains("data.intention_share = 0.5") && text.contains("wild clips"));
+        assert!(text.contains("data.intention_share = 0.5") && text.contains("in-the-wild clips"));
     }
 }

@@ -201,10 +201,10 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     }
     let start = starting_point(setup, options, &dir)?;
     check_step_fits(setup, start.model.num_params())?;
-    let mut world = setup.generate_world(&options.progress)?;
+    let mut sources = setup.sources(setup.generate_world(&options.progress)?);
     let stats = match start.stats {
         Some(s) => s,
-        None => setup.norm_stats(&mut world)?,
+        None => setup.norm_stats(&mut sources)?,
     };
     std::fs::create_dir_all(&options.out_dir)
         .map_err(|e| ExperimentError::file(&options.out_dir, e))?;
@@ -212,7 +212,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         toml::to_string_pretty(config).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
     vlia_core::io::atomic_write(&options.out_dir.join("config.toml"), config_text.as_bytes())?;
     stats.save(&options.out_dir.join("norm_stats.json"))?;
-    let data = TrainingData::new(setup, world, stats.clone())?;
+    let data = TrainingData::new(setup, sources, stats.clone())?;
     options
         .progress
         .say(&data.intention_share_summary(config.data.intention_share));

@@ -6,13 +6,13 @@ use vlia_core::config_load::parse_config;
 use vlia_core::normalization::DatasetStats;
 use vlia_sim::world::GazeWorld;
 
-/// The run of config `text`: its setup, its generated world and the world's
-/// normalisation statistics, as `vlia train` derives them.
+/// The run of config `text`: its setup, its generated world and the normalisation
+/// statistics of the world's training sources, as `vlia train` derives them.
 pub fn gazeworld_run(text: &str) -> (RunSetup, GazeWorld, DatasetStats) {
     let registry = vlia_embodiments::builtin_registry();
     let config: ExperimentConfig = parse_config(text, "test config", &registry).unwrap();
     let setup = RunSetup::new(&config, &registry).unwrap();
-    let mut world = setup.generate_world(&ProgressOutput::Hidden).unwrap();
-    let stats = setup.norm_stats(&mut world).unwrap();
+    let world = setup.generate_world(&ProgressOutput::Hidden).unwrap();
+    let stats = setup.norm_stats(&mut setup.sources(world.clone())).unwrap();
     (setup, world, stats)
 }

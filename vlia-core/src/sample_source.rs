@@ -1,0 +1,57 @@
+//! Where training samples come from. The trainer draws (episode, frame) pairs from three
+//! sources, one per role in the paper's recipe: human demonstrations for pre-training,
+//! human demonstrations mixed into post-training, robot demonstrations. GazeWorld's
+//! rendered clips are one implementation; a dataset on disk is another.
+
+use std::fmt::Debug;
+
+use crate::error::Result;
+use crate::gaze::GazePoint;
+use crate::sample::Sample;
+
+/// A set of episodes that yields training samples.
+pub trait SampleSource: Send + Debug {
+    /// What the source is, for messages ("GazeWorld in-the-wild clips", a path).
+    fn describe(&self) -> String;
+
+    /// Number of frames (= samples) of each episode, in episode order.
+    fn episode_lengths(&self) -> Vec<usize>;
+
+    /// The sample at `frame` of `episode`, with `horizon` actions from that frame on
+    /// (past the episode's end, padded as the embodiment pads).
+    fn sample(&mut self, episode: usize, frame: usize, horizon: usize) -> Result<Sample>;
+
+    /// Whether the frame is an *intention frame*: the eyes already on the named object,
+    /// the hand not yet moving. `false` where the source cannot tell (no gaze, no timing).
+    fn is_intention_frame(&self, _episode: usize, _frame: usize) -> bool {
+        false
+    }
+
+    /// A known intention for a frame without a gaze label, for conditioning robot
+    /// samples on it (`model.robot_intention = "oracle"`); `None` where not known.
+    fn oracle_intention(&self, _episode: usize, _frame: usize) -> Option<GazePoint> {
+        None
+    }
+}
+
+/// Every (episode, frame) pair of `source`, in order.
+pub fn all_frames(source: &dyn SampleSource) -> Vec<(usize, usize)> {
+    source
+        .episode_lengths()
+        .into_iter()
+        .enumerate()
+        .flat_map(|(episode, n)| (0..n).map(move |t| (episode, t)))
+        .collect()
+}
+
+/// The sources of one training run, by role.
+#[derive(Debug)]
+pub struct TrainingSources {
+    /// Human demonstrations of pre-training (in-the-wild clips); grounding draws their
+    /// intention frames.
+    pub pretrain_human: Box<dyn SampleSource>,
+    /// Human demonstrations mixed into post-training (on-task clips).
+    pub posttrain_human: Box<dyn SampleSource>,
+    /// Robot demonstrations of post-training.
+    pub robot: Box<dyn SampleSource>,
+}

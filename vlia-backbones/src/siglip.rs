@@ -9,6 +9,7 @@ use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
 
 use crate::attention::{attend, merge_heads, split_heads};
+use crate::fused::layer_norm::layer_norm;
 
 /// Sizes of a SigLIP vision tower.
 #[derive(Config, Debug, PartialEq)]
@@ -54,9 +55,11 @@ impl SiglipConfig {
                     fc1: linear(self.width, self.mlp_dim),
                     fc2: linear(self.mlp_dim, self.width),
                     num_heads: self.num_heads,
+                    layer_norm_eps: self.layer_norm_eps,
                 })
                 .collect(),
             post_layernorm: norm.init(device),
+            layer_norm_eps: self.layer_norm_eps,
         }
     }
 }
@@ -73,6 +76,8 @@ pub struct SiglipLayer {
     pub fc1: Linear,
     pub fc2: Linear,
     pub num_heads: usize,
+    /// The norms' epsilon (Burn's `LayerNorm` keeps its own private).
+    pub layer_norm_eps: f64,
 }
 
 impl SiglipLayer {
@@ -81,14 +86,17 @@ impl SiglipLayer {
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         let width = x.dims()[2];
         let head_dim = width / self.num_heads;
-        let h = self.layer_norm1.forward(x.clone());
+        let eps = self.layer_norm_eps;
+        let h = layer_norm(&self.layer_norm1, eps, x.clone());
         let q = split_heads(self.q_proj.forward(h.clone()), self.num_heads, head_dim);
         let k = split_heads(self.k_proj.forward(h.clone()), self.num_heads, head_dim);
         let v = split_heads(self.v_proj.forward(h), self.num_heads, head_dim);
         let x = x + self.out_proj.forward(merge_heads(attend(q, k, v, None)));
-        let h = self.fc2.forward(gelu_tanh(
-            self.fc1.forward(self.layer_norm2.forward(x.clone())),
-        ));
+        let h = self.fc2.forward(gelu_tanh(self.fc1.forward(layer_norm(
+            &self.layer_norm2,
+            eps,
+            x.clone(),
+        ))));
         x + h
     }
 }
@@ -101,6 +109,8 @@ pub struct Siglip {
     pub position_embedding: Param<Tensor<2>>,
     pub layers: Vec<SiglipLayer>,
     pub post_layernorm: LayerNorm,
+    /// The norms' epsilon (Burn's `LayerNorm` keeps its own private).
+    pub layer_norm_eps: f64,
 }
 
 impl Siglip {
@@ -154,6 +164,6 @@ impl Siglip {
         for layer in &self.layers {
             x = layer.forward(x);
         }
-        self.post_layernorm.forward(x)
+        layer_norm(&self.post_layernorm, self.layer_norm_eps, x)
     }
 }

@@ -1,7 +1,7 @@
 //! Fused CPU kernels, with their own backward passes, for the elementwise chains that
 //! dominate a small model's training step on Burn's flex backend: the attention softmax,
-//! the tanh-GELU of every MLP, the RMS normalisation before every block and the rotary
-//! position embedding of every query and key.
+//! the tanh-GELU of every MLP, the RMS and layer normalisations before every block and
+//! the rotary position embedding of every query and key.
 //!
 //! Why by hand: Burn's autodiff builds both from primitive operations (softmax from
 //! max / sub / exp / sum / div, the GELU from five products and a sigmoid), each a pass
@@ -13,7 +13,7 @@
 //! The fused path is taken for `f32` tensors on flex, with or without autodiff (the
 //! default checkpointing strategy). Every other backend, dtype or strategy gets the same
 //! function composed from Burn's operations, so the results agree everywhere to f32
-//! rounding (tested in [`gelu`], [`rms`], [`rotary`] and [`softmax`]).
+//! rounding (tested in [`gelu`], [`layer_norm`], [`rms`], [`rotary`] and [`softmax`]).
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
@@ -24,6 +24,7 @@ use burn::prelude::*;
 use burn::tensor::DType;
 
 pub mod gelu;
+pub mod layer_norm;
 pub mod rms;
 pub mod rotary;
 pub mod softmax;
@@ -147,7 +148,8 @@ pub enum Route {
 }
 
 /// The route `x` takes through the fused functions ([`gelu::gelu_tanh`],
-/// [`softmax::softmax_last`], [`rms::rms_normalize`], [`rotary::rotate`]).
+/// [`softmax::softmax_last`], [`rms::rms_normalize`], [`layer_norm::layer_norm`],
+/// [`rotary::rotate`]).
 pub fn route<const D: usize>(x: &Tensor<D>) -> Route {
     if x.dtype() != DType::F32 {
         Route::Composed

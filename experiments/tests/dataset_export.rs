@@ -244,6 +244,7 @@ fn the_lerobot_package_loads_the_export() {
                 .map(|b| b.as_bool().unwrap())
                 .collect();
             assert_eq!(got, pads, "{at}: action_is_pad");
+            assert_eq!(s.action_is_pad, pads, "{at}: VLIA's padding flags");
             assert_eq!(item["task"], s.instruction.as_str(), "{at}");
             // The image: float CHW in [0, 1], summed as bytes.
             let bytes: u64 = s.image.data().iter().map(|&b| u64::from(b)).sum();

@@ -41,6 +41,7 @@ impl Policy for ThroughPipeline {
                 .collect::<Result<Vec<UnifiedVector>, _>>()?,
             action_mask: robot.action_mask(),
             hand_masks: vec![HandMask::BOTH; native.len()],
+            action_is_pad: vec![false; native.len()],
             gaze: GazeLabel::MISSING,
         };
         let mut model_side = sample;

@@ -8,6 +8,7 @@ use experiments::training::Phase;
 use experiments::training::batches::TrainingData;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
+use vlia_core::action_chunk::ChunkSteps;
 use vlia_core::sample_source::{SampleSource, TrainingSources};
 use vlia_core::{
     Embodiment, GazeLabel, GazePoint, HandMask, Image, ImageSize, Result, Sample, UnifiedVector,
@@ -57,17 +58,16 @@ impl SampleSource for Replay {
                 self.describe()
             )));
         }
-        let last = self.states.len() - 1;
+        let steps = ChunkSteps::new(frame + 1, horizon, self.states.len() - 1);
         Ok(Sample {
             image: Image::black(ImageSize::new(32, 32)?),
             instruction: INSTRUCTION.into(),
             embodiment: "aloha".into(),
             state: self.states[frame],
-            actions: (1..=horizon)
-                .map(|k| self.states[(frame + k).min(last)])
-                .collect(),
+            actions: steps.frames.iter().map(|&f| self.states[f]).collect(),
             action_mask: self.robot.action_mask(),
             hand_masks: vec![HandMask::BOTH; horizon],
+            action_is_pad: steps.is_pad,
             gaze: GazeLabel::MISSING,
         })
     }
@@ -115,6 +115,7 @@ robot_demos = 1
     assert!(aloha.state.count[14..].iter().all(|&c| c == 0));
 
     let transform = setup.transform(stats.clone());
+    let stats_kept = stats.clone();
     let mut data = TrainingData::new(&setup, sources, stats).unwrap();
     let batch = data
         .batch(Phase::Posttrain, 8, &mut StdRng::seed_from_u64(1))
@@ -133,12 +134,14 @@ robot_demos = 1
         })
         .collect();
     let dim = vlia_core::UNIFIED_DIM;
+    let mut pads = Vec::new();
     for row in 0..batch.size {
         let state = &batch.states[row * dim..(row + 1) * dim];
         let frame = expected
             .iter()
             .find(|s| s.state.as_slice() == state)
             .unwrap_or_else(|| panic!("row {row} is no replayed frame"));
+        pads.push(frame.action_is_pad.clone());
         let actions: Vec<f32> = frame
             .actions
             .iter()
@@ -150,6 +153,39 @@ robot_demos = 1
             actions.as_slice()
         );
     }
+    // With `train.mask_padded_actions` the same draws lose exactly their padded steps
+    // (past the replay's last frame) from the action loss.
+    let masking = text.replace("[train]\n", "[train]\nmask_padded_actions = true\n");
+    let (masked_setup, world, _) = common::gazeworld_run(&masking);
+    let sources = TrainingSources {
+        robot: Box::new(Replay::new(masked_setup.robot.clone(), 6)),
+        ..masked_setup.sources(world)
+    };
+    let mut masked = TrainingData::new(&masked_setup, sources, stats_kept).unwrap();
+    let masked_batch = masked
+        .batch(Phase::Posttrain, 8, &mut StdRng::seed_from_u64(1))
+        .unwrap();
+    assert_eq!(masked_batch.actions, batch.actions);
+    let mut padded_steps = 0;
+    for (row, row_pads) in pads.iter().enumerate() {
+        for (step, &pad) in row_pads.iter().enumerate() {
+            let at = (row * HORIZON + step) * dim;
+            let (kept, full) = (
+                &masked_batch.action_loss_mask[at..at + dim],
+                &batch.action_loss_mask[at..at + dim],
+            );
+            assert_eq!(batch.action_is_pad[row * HORIZON + step], pad);
+            if pad {
+                padded_steps += 1;
+                assert!(kept.iter().all(|&m| m == 0.0), "row {row} step {step}");
+                assert!(full.iter().any(|&m| m > 0.0), "row {row} step {step}");
+            } else {
+                assert_eq!(kept, full, "row {row} step {step}");
+            }
+        }
+    }
+    assert!(padded_steps > 0);
+
     // A draw past the source's frames is an error naming it, not a panic.
     let mut short = Replay::new(setup.robot.clone(), 2);
     let err = short.sample(0, 5, HORIZON).unwrap_err().to_string();

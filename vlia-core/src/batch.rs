@@ -21,8 +21,11 @@ pub struct Batch {
     pub states: Vec<f32>,
     /// `[B, H, 48]`.
     pub actions: Vec<f32>,
-    /// `[B, H, 48]`, 1.0 where the action loss counts (action mask and hand masks).
+    /// `[B, H, 48]`, 1.0 where the action loss counts (action mask and hand masks;
+    /// padded steps too, unless [`Batch::mask_padded_actions`] takes them out).
     pub action_loss_mask: Vec<f32>,
+    /// `[B, H]`, true for chunk steps past their episode's end ([`Sample::action_is_pad`]).
+    pub action_is_pad: Vec<bool>,
     /// `[B, 2]` gaze points in pixels (x, y).
     pub gaze: Vec<f32>,
     /// `[B]`, 1.0 where the gaze label is valid.
@@ -54,6 +57,7 @@ impl Batch {
             states: Vec::with_capacity(b * UNIFIED_DIM),
             actions: Vec::with_capacity(b * horizon * UNIFIED_DIM),
             action_loss_mask: Vec::with_capacity(b * horizon * UNIFIED_DIM),
+            action_is_pad: Vec::with_capacity(b * horizon),
             gaze: Vec::with_capacity(b * 2),
             gaze_mask: Vec::with_capacity(b),
             given_intention: vec![None; b],
@@ -82,10 +86,21 @@ impl Batch {
                     .action_loss_mask
                     .extend(s.loss_mask(step).as_weights());
             }
+            batch.action_is_pad.extend_from_slice(&s.action_is_pad);
             batch.gaze.extend([s.gaze.point.x, s.gaze.point.y]);
             batch.gaze_mask.push(if s.gaze.valid { 1.0 } else { 0.0 });
         }
         Ok(batch)
+    }
+
+    /// Takes the padded chunk steps out of the action loss, as LeRobot's policies do with
+    /// `action_is_pad` (`train.mask_padded_actions`; openpi, like VLIA's default, trains
+    /// on the repeated last action).
+    pub fn mask_padded_actions(&mut self) {
+        let steps = self.action_loss_mask.chunks_exact_mut(UNIFIED_DIM);
+        for (mask, _) in steps.zip(&self.action_is_pad).filter(|(_, pad)| **pad) {
+            mask.fill(0.0);
+        }
     }
 
     /// Samples `rows` of the batch as a batch of their own (a data-parallel shard).
@@ -110,6 +125,7 @@ impl Batch {
             states: self.states[per(UNIFIED_DIM)].to_vec(),
             actions: self.actions[per(steps)].to_vec(),
             action_loss_mask: self.action_loss_mask[per(steps)].to_vec(),
+            action_is_pad: self.action_is_pad[per(self.horizon)].to_vec(),
             gaze: self.gaze[per(2)].to_vec(),
             gaze_mask: self.gaze_mask[rows.clone()].to_vec(),
             given_intention: self.given_intention[rows].to_vec(),
@@ -133,6 +149,7 @@ mod tests {
             actions: vec![[1.0; UNIFIED_DIM]; horizon],
             action_mask: ActionMask::ALL,
             hand_masks: vec![hands; horizon],
+            action_is_pad: vec![false; horizon],
             gaze,
         }
     }
@@ -156,6 +173,34 @@ mod tests {
         assert_eq!(batch.gaze_mask, vec![1.0, 0.0]);
         let second: f32 = batch.action_loss_mask[3 * UNIFIED_DIM..].iter().sum();
         assert_eq!(second, (3 * 24) as f32);
+    }
+
+    #[test]
+    fn masking_padded_actions_clears_only_the_padded_steps() {
+        let mut padded = sample(3, HandMask::BOTH, GazeLabel::MISSING);
+        padded.action_is_pad = vec![false, true, true];
+        let full = sample(3, HandMask::BOTH, GazeLabel::MISSING);
+        let mut batch = Batch::collate(&[padded, full]).unwrap();
+        assert_eq!(
+            batch.action_is_pad,
+            [false, true, true, false, false, false]
+        );
+        let before = batch.action_loss_mask.clone();
+        batch.mask_padded_actions();
+        let step_sum = |mask: &[f32], step: usize| -> f32 {
+            mask[step * UNIFIED_DIM..(step + 1) * UNIFIED_DIM]
+                .iter()
+                .sum()
+        };
+        for step in 0..6 {
+            let want = if [1, 2].contains(&step) {
+                0.0
+            } else {
+                step_sum(&before, step)
+            };
+            assert_eq!(step_sum(&batch.action_loss_mask, step), want, "step {step}");
+        }
+        assert!(step_sum(&before, 1) > 0.0);
     }
 
     #[test]
@@ -190,5 +235,9 @@ mod tests {
         let mut bad = a;
         bad.hand_masks.pop();
         assert!(Batch::collate(&[bad]).is_err());
+        let mut bad = sample(3, HandMask::BOTH, GazeLabel::MISSING);
+        bad.action_is_pad.push(true);
+        let err = Batch::collate(&[bad]).unwrap_err().to_string();
+        assert!(err.contains("padding flags"), "{err}");
     }
 }

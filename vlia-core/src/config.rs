@@ -364,12 +364,18 @@ pub struct TrainConfig {
     /// post-training). Pre-training is where gaze labels are plentiful.
     #[serde(default)]
     pub pretrain_lambda_intent: Option<f64>,
+    /// Leave the padded steps of action chunks (past an episode's end, repeating its last
+    /// action) out of the action loss, as LeRobot's policies do with `action_is_pad`.
+    /// Off (openpi's way) they train the model to hold the final pose.
+    #[serde(default)]
+    pub mask_padded_actions: bool,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
             pretrain_lambda_intent: None,
+            mask_padded_actions: false,
             grounding_steps: 0,
             grounding_batch_size: None,
             grounding_min_learning_rate: None,

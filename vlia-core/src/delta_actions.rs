@@ -54,6 +54,7 @@ mod tests {
             actions: vec![action; 2],
             action_mask: ActionMask::ALL,
             hand_masks: vec![HandMask::BOTH; 2],
+            action_is_pad: vec![false; 2],
             gaze: GazeLabel::MISSING,
         };
         to_delta(&mut sample, &mask);

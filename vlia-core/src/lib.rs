@@ -7,7 +7,8 @@
 //!   alignment of clips ([`frames`]); pinhole cameras ([`camera`]);
 //! - gaze coordinates, metrics, the saccade/confidence filter and resampling
 //!   ([`gaze`], [`gaze_filter`], [`gaze_resample`]);
-//! - samples, observations and batches ([`sample`], [`batch`], [`image`]);
+//! - samples, observations and batches ([`sample`], [`batch`], [`image`]), and the
+//!   frames an action chunk reads, padding included ([`action_chunk`]);
 //! - normalisation statistics ([`normalization`]); training building blocks: synchronised
 //!   image + gaze augmentation ([`augment`]), the human:robot mixture ([`mixture`]), the
 //!   learning-rate schedule ([`lr_schedule`]), global-norm clipping ([`grad_clip`]);
@@ -19,6 +20,7 @@
 //!   and the keys two configs differ on ([`config_diff`]);
 //! - the compute device, chosen at run time ([`device`]).
 
+pub mod action_chunk;
 pub mod action_layout;
 pub mod augment;
 pub mod batch;

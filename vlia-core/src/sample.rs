@@ -22,6 +22,9 @@ pub struct Sample {
     pub action_mask: ActionMask,
     /// Hand presence per action step, `[H]` (all present for robots).
     pub hand_masks: Vec<HandMask>,
+    /// `[H]`, true for the steps past the episode's end, which repeat its last action
+    /// (LeRobot's `action_is_pad`; built by [`crate::action_chunk::ChunkSteps`]).
+    pub action_is_pad: Vec<bool>,
     /// Gaze point at time t with its mask (invalid for robot data).
     pub gaze: GazeLabel,
 }
@@ -38,8 +41,8 @@ impl Sample {
         self.action_mask.with_hands(hands)
     }
 
-    /// Checks internal consistency: a non-empty chunk, one hand mask per step, finite
-    /// values, and a finite gaze point when the gaze is valid.
+    /// Checks internal consistency: a non-empty chunk, one hand mask and one padding flag
+    /// per step, finite values, and a finite gaze point when the gaze is valid.
     pub fn validate(&self) -> Result<()> {
         if self.actions.is_empty() {
             return Err(CoreError::invalid(
@@ -51,6 +54,13 @@ impl Sample {
                 "sample has {} action steps but {} hand masks",
                 self.actions.len(),
                 self.hand_masks.len()
+            )));
+        }
+        if self.action_is_pad.len() != self.actions.len() {
+            return Err(CoreError::invalid(format!(
+                "sample has {} action steps but {} padding flags",
+                self.actions.len(),
+                self.action_is_pad.len()
             )));
         }
         check_finite("sample state", &self.state)?;

@@ -2,9 +2,12 @@
 //! dataset can be written once and read back by any tool that reads safetensors.
 //!
 //! Tensors: `images` u8 `[N, H, W, 3]`, `states` f32 `[N, 48]`, `actions` f32
-//! `[N, T, 48]`, `action_mask` u8 `[N, 48]`, `hand_masks` u8 `[N, T, 2]`, `gaze` f32
-//! `[N, 2]`, `gaze_valid` u8 `[N]`. Metadata: `instructions` and `embodiments` as JSON
-//! arrays, `format` = `vlia-samples-v1`.
+//! `[N, T, 48]`, `action_mask` u8 `[N, 48]`, `hand_masks` u8 `[N, T, 2]`,
+//! `action_is_pad` u8 `[N, T]`, `gaze` f32 `[N, 2]`, `gaze_valid` u8 `[N]`. Metadata:
+//! `instructions` and `embodiments` as JSON arrays, `format` = `vlia-samples-v2`.
+//!
+//! `vlia-samples-v1` files (before padding flags) are read with no step padded: the way
+//! every model of their time trained on them.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -18,7 +21,9 @@ use crate::image::Image;
 use crate::io::atomic_write;
 use crate::sample::Sample;
 
-const FORMAT: &str = "vlia-samples-v1";
+const FORMAT: &str = "vlia-samples-v2";
+/// The format before `action_is_pad`.
+const FORMAT_V1: &str = "vlia-samples-v1";
 
 fn f32_bytes(values: impl Iterator<Item = f32>) -> Vec<u8> {
     values.flat_map(f32::to_le_bytes).collect()
@@ -73,6 +78,10 @@ pub fn write_samples(path: &Path, samples: &[Sample]) -> Result<()> {
             .flat_map(|s| [s.gaze.point.x, s.gaze.point.y]),
     );
     let gaze_valid: Vec<u8> = samples.iter().map(|s| u8::from(s.gaze.valid)).collect();
+    let padding: Vec<u8> = samples
+        .iter()
+        .flat_map(|s| s.action_is_pad.iter().map(|&p| u8::from(p)))
+        .collect();
 
     fn view<'a>(
         path: &Path,
@@ -100,6 +109,10 @@ pub fn write_samples(path: &Path, samples: &[Sample]) -> Result<()> {
         (
             "hand_masks",
             view(path, Dtype::U8, vec![n, horizon, 2], &hands)?,
+        ),
+        (
+            "action_is_pad",
+            view(path, Dtype::U8, vec![n, horizon], &padding)?,
         ),
         ("gaze", view(path, Dtype::F32, vec![n, 2], &gaze)?),
         ("gaze_valid", view(path, Dtype::U8, vec![n], &gaze_valid)?),
@@ -131,11 +144,15 @@ pub fn read_samples(path: &Path) -> Result<Vec<Sample>> {
     let (_, header) = SafeTensors::read_metadata(&bytes)
         .map_err(|e| bad(format!("not a safetensors file: {e}")))?;
     let meta = header.metadata().clone().unwrap_or_default();
-    if meta.get("format").map(String::as_str) != Some(FORMAT) {
-        return Err(bad(format!(
-            "not a VLIA sample file (metadata `format` is not `{FORMAT}`)"
-        )));
-    }
+    let has_padding = match meta.get("format").map(String::as_str) {
+        Some(FORMAT) => true,
+        Some(FORMAT_V1) => false,
+        _ => {
+            return Err(bad(format!(
+                "not a VLIA sample file (metadata `format` is neither `{FORMAT}` nor `{FORMAT_V1}`)"
+            )));
+        }
+    };
     let strings = |key: &str| -> Result<Vec<String>> {
         serde_json::from_str(meta.get(key).map_or("", String::as_str))
             .map_err(|e| bad(format!("metadata `{key}`: {e}")))
@@ -183,6 +200,14 @@ pub fn read_samples(path: &Path) -> Result<Vec<Sample>> {
     expect(&hands, &[n, horizon, 2], "hand_masks")?;
     expect(&gaze, &[n, 2], "gaze")?;
     expect(&gaze_valid, &[n], "gaze_valid")?;
+    let padding = match has_padding {
+        true => {
+            let padding = get("action_is_pad", Dtype::U8)?;
+            expect(&padding, &[n, horizon], "action_is_pad")?;
+            padding.data().iter().map(|&b| b != 0).collect()
+        }
+        false => vec![false; n * horizon],
+    };
     if instructions.len() != n || embodiments.len() != n {
         return Err(bad(format!(
             "{n} samples but {} instructions and {} embodiments",
@@ -239,6 +264,7 @@ pub fn read_samples(path: &Path) -> Result<Vec<Sample>> {
                     }
                 })
                 .collect(),
+            action_is_pad: padding[i * horizon..(i + 1) * horizon].to_vec(),
             gaze: GazeLabel {
                 point: GazePoint::new(gaze[2 * i], gaze[2 * i + 1]),
                 valid: gaze_valid.data()[i] != 0,
@@ -278,6 +304,7 @@ mod tests {
                 };
                 4
             ],
+            action_is_pad: (0..4).map(|k| k + i >= 4).collect(),
             gaze: if i == 0 {
                 GazeLabel::valid(GazePoint::new(1.25, 0.5))
             } else {
@@ -310,6 +337,33 @@ mod tests {
                 .contains("not a VLIA sample file")
         );
         assert!(write_samples(&path, &[]).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A file of the format before padding flags reads with no step padded.
+    #[test]
+    fn version_one_files_read_without_padding() {
+        let dir = std::env::temp_dir().join(format!("vlia-store-v1-{}", std::process::id()));
+        let path = dir.join("samples.safetensors");
+        let samples: Vec<Sample> = (0..3).map(sample).collect();
+        write_samples(&path, &samples).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
+        let mut meta = header.metadata().clone().unwrap();
+        meta.insert("format".into(), FORMAT_V1.into());
+        let tensors = SafeTensors::deserialize(&bytes).unwrap();
+        let kept: Vec<(String, TensorView)> = tensors
+            .tensors()
+            .into_iter()
+            .filter(|(name, _)| name != "action_is_pad")
+            .collect();
+        std::fs::write(&path, safetensors::serialize(kept, Some(meta)).unwrap()).unwrap();
+        let read = read_samples(&path).unwrap();
+        let mut want = samples;
+        for s in &mut want {
+            s.action_is_pad.fill(false);
+        }
+        assert_eq!(read, want);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -118,6 +118,7 @@ mod tests {
             actions: actions.clone(),
             action_mask: ActionMask::ALL,
             hand_masks: vec![HandMask::BOTH; 3],
+            action_is_pad: vec![false; 3],
             gaze: GazeLabel::MISSING,
         };
         transform.apply(&mut sample).unwrap();

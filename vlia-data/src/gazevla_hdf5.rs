@@ -22,6 +22,7 @@ use std::path::{Path, PathBuf};
 use hdf5_metno as hdf5;
 use hdf5_metno::types::{VarLenAscii, VarLenUnicode};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion};
+use vlia_core::action_chunk::ChunkSteps;
 use vlia_core::camera::PinholeIntrinsics;
 use vlia_core::data_sources::DatasetSourceConfig;
 use vlia_core::frames::{SourceFrame, to_first_camera_frame};
@@ -164,15 +165,16 @@ impl SampleSource for GazeVlaClipSource {
                 self.files[episode].display()
             ))
         })?;
-        let steps: Vec<usize> = (1..=horizon).map(|k| (frame + k).min(last)).collect();
+        let steps = ChunkSteps::new(frame + 1, horizon, last);
         Ok(Sample {
             image,
             instruction: clip.instruction.clone(),
             embodiment: self.embodiment.clone(),
             state: clip.unified[frame],
-            actions: steps.iter().map(|&s| clip.unified[s]).collect(),
+            actions: steps.frames.iter().map(|&s| clip.unified[s]).collect(),
             action_mask: ActionMask::ALL,
-            hand_masks: steps.iter().map(|&s| clip.hands[s]).collect(),
+            hand_masks: steps.frames.iter().map(|&s| clip.hands[s]).collect(),
+            action_is_pad: steps.is_pad,
             gaze: clip.gaze[frame],
         })
     }

@@ -75,6 +75,7 @@ fn sample(human: bool) -> Sample {
         actions: vec![[0.2; UNIFIED_DIM]; 4],
         action_mask: if human { ActionMask::ALL } else { aloha_dims },
         hand_masks: vec![HandMask::BOTH; 4],
+        action_is_pad: vec![false; 4],
         gaze: if human {
             GazeLabel::valid(GazePoint::new(20.0, 9.0))
         } else {

@@ -23,6 +23,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Vector3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
+use vlia_core::action_chunk::ChunkSteps;
 use vlia_core::camera::{PinholeIntrinsics, look_at};
 use vlia_core::frames::{SourceFrame, to_first_camera_frame};
 use vlia_core::gaze_filter::{GazeFilterConfig, GazeSample, gaze_mask};
@@ -579,7 +580,7 @@ impl HumanClip {
     }
 
     /// The training sample at frame `t`: hands at `t` as the state, the hands of frames
-    /// `t+1 ..= t+horizon` (the last one repeated past the end) as actions, the gaze label
+    /// `t+1 ..= t+horizon` (the last one repeated past the end, flagged as padding) as actions, the gaze label
     /// of `t`. `unified` is [`HumanClip::unified`], computed once per clip.
     pub fn sample(
         &self,
@@ -590,14 +591,16 @@ impl HumanClip {
     ) -> Result<Sample> {
         let last = self.frames.len() - 1;
         let t = t.min(last);
+        let steps = ChunkSteps::new(t + 1, horizon, last);
         Ok(Sample {
             image: self.render(t, renderer),
             instruction: self.scene.instruction.clone(),
             embodiment: vlia_embodiments::human_hands::NAME.to_string(),
             state: unified[t],
-            actions: (1..=horizon).map(|k| unified[(t + k).min(last)]).collect(),
+            actions: steps.frames.iter().map(|&f| unified[f]).collect(),
             action_mask: ActionMask::ALL,
             hand_masks: vec![self.hand_mask(); horizon],
+            action_is_pad: steps.is_pad,
             gaze: self.frames[t].gaze,
         })
     }

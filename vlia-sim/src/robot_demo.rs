@@ -5,6 +5,7 @@
 
 use nalgebra::Point3;
 
+use vlia_core::action_chunk::ChunkSteps;
 use vlia_core::{
     Embodiment, GazeLabel, GazePoint, HandMask, Image, LayoutKind, Policy, Result, Sample,
 };
@@ -107,7 +108,7 @@ impl RobotDemo {
     }
 
     /// The training sample at frame `t`: state at `t`, the next `horizon` commands (the
-    /// last one repeated past the end), no gaze. `embodiment` chooses the layout.
+    /// last one repeated past the end, flagged as padding), no gaze. `embodiment` chooses the layout.
     pub fn sample(
         &self,
         t: usize,
@@ -118,8 +119,11 @@ impl RobotDemo {
     ) -> Result<Sample> {
         let last = self.frames.len() - 1;
         let frame = &self.frames[t.min(last)];
-        let actions = (0..horizon)
-            .map(|k| embodiment.to_unified(&self.frames[(t + k).min(last)].command))
+        let steps = ChunkSteps::new(t.min(last), horizon, last);
+        let actions = steps
+            .frames
+            .iter()
+            .map(|&f| embodiment.to_unified(&self.frames[f].command))
             .collect::<Result<Vec<_>>>()?;
         Ok(Sample {
             image: self.render(t, renderer, aloha),
@@ -129,6 +133,7 @@ impl RobotDemo {
             actions,
             action_mask: embodiment.action_mask(),
             hand_masks: vec![HandMask::BOTH; horizon],
+            action_is_pad: steps.is_pad,
             gaze: GazeLabel::MISSING,
         })
     }

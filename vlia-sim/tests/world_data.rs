@@ -79,6 +79,25 @@ fn every_source_yields_valid_samples_in_both_robot_layouts() {
     );
 }
 
+/// Chunks that run past a demonstration's end flag those steps as padding and repeat the
+/// last real action; human chunks start at the next frame, robot chunks at this one.
+#[test]
+fn chunks_flag_the_steps_past_an_episode_end() {
+    let mut world = small_world();
+    let robot = Aloha::new(LayoutKind::ZeroPad);
+    for (source, first_step) in [(Source::HumanOnTask, 1), (Source::Robot, 0)] {
+        let n = world.frames(source)[0];
+        let t = n - 3;
+        let s = world.sample(source, 0, t, 8, &robot).unwrap();
+        let real = n - t - first_step;
+        let want: Vec<bool> = (0..8).map(|k| k >= real).collect();
+        assert_eq!(s.action_is_pad, want, "{source:?}");
+        assert!(s.actions[real..].iter().all(|a| *a == s.actions[real - 1]));
+        let early = world.sample(source, 0, 0, 8, &robot).unwrap();
+        assert_eq!(early.action_is_pad, [false; 8], "{source:?}");
+    }
+}
+
 /// The training sources are the world's demonstrations, frame for frame: the same
 /// samples, intention frames and robot oracle.
 #[test]

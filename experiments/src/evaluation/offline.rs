@@ -254,11 +254,16 @@ fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
     (n > 0).then(|| sum / n as f64)
 }
 
-/// The metrics of a set of predictions (positions are in metres in the unified layout).
+/// The metrics of a set of predictions (positions are in metres in the unified layout;
+/// hand errors over the present hands of the chunk steps inside the clip).
 pub fn metrics(predictions: &[FramePrediction]) -> Result<OfflineMetrics> {
     let (mut tips, mut wrists, mut rotations) = (Vec::new(), Vec::new(), Vec::new());
     for p in predictions {
         for (step, (pred, truth)) in p.actions.iter().zip(&p.sample.actions).enumerate() {
+            // A padded step repeats the clip's last pose: no real future to compare with.
+            if p.sample.action_is_pad[step] {
+                continue;
+            }
             let hands = p.sample.hand_masks[step];
             for hand in Hand::BOTH.into_iter().filter(|&h| hands.is_present(h)) {
                 let w = wrist_position_range(hand);

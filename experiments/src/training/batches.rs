@@ -29,6 +29,8 @@ pub struct TrainingData {
     posttrain_mixture: Option<MixtureSampler>,
     /// Condition robot samples on the simulator's oracle intention.
     oracle_for_robot: bool,
+    /// `train.mask_padded_actions`.
+    mask_padded_actions: bool,
 }
 
 impl TrainingData {
@@ -72,6 +74,7 @@ impl TrainingData {
             robot_frames,
             posttrain_mixture,
             oracle_for_robot: config.model.robot_intention == RobotIntention::Oracle,
+            mask_padded_actions: config.train.mask_padded_actions,
         })
     }
 
@@ -166,6 +169,9 @@ impl TrainingData {
             samples.push(sample);
         }
         let mut batch = Batch::collate(&samples)?;
+        if self.mask_padded_actions {
+            batch.mask_padded_actions();
+        }
         batch.given_intention = given;
         Ok(batch)
     }

@@ -1,6 +1,6 @@
 //! A LeRobot dataset as a [`SampleSource`]: frames in the embodiment's unified layout,
 //! action chunks over the dataset's own frames (the last frame's action repeated past
-//! an episode's end, where LeRobot sets `action_is_pad`), the task as the instruction,
+//! an episode's end and flagged in `Sample::action_is_pad`, as LeRobot does), the task as the instruction,
 //! gaze from a 2-D feature.
 //!
 //! VLIA's exports add three optional features this reader uses when present:
@@ -11,6 +11,7 @@
 
 use std::sync::Arc;
 
+use vlia_core::action_chunk::ChunkSteps;
 use vlia_core::data_sources::{DatasetSourceConfig, GazeOrder};
 use vlia_core::sample_source::SampleSource;
 use vlia_core::{CoreError, Embodiment, GazeLabel, HandMask, ImageSize, Sample, UnifiedVector};
@@ -238,7 +239,7 @@ impl SampleSource for LeRobotSource {
     ) -> vlia_core::Result<Sample> {
         let row = self.row(episode, frame)?;
         let last = self.episodes[episode].first_row + self.episodes[episode].length - 1;
-        let steps: Vec<usize> = (0..horizon).map(|k| (row + k).min(last)).collect();
+        let steps = ChunkSteps::new(row, horizon, last);
         let image = self.camera.frame(episode, frame)?;
         let hands = |r: usize| match &self.hands {
             Some(h) => h[r],
@@ -249,9 +250,10 @@ impl SampleSource for LeRobotSource {
             instruction: self.tasks[self.task_of_row[row]].clone(),
             embodiment: self.embodiment.name().to_string(),
             state: self.state[row],
-            actions: steps.iter().map(|&r| self.action[r]).collect(),
+            actions: steps.frames.iter().map(|&r| self.action[r]).collect(),
             action_mask: self.embodiment.action_mask(),
-            hand_masks: steps.iter().map(|&r| hands(r)).collect(),
+            hand_masks: steps.frames.iter().map(|&r| hands(r)).collect(),
+            action_is_pad: steps.is_pad,
             gaze: self.gaze.as_ref().map_or(GazeLabel::MISSING, |g| g[row]),
         })
     }

@@ -322,3 +322,52 @@ fn train_then_eval_the_smoke_config() {
     assert_eq!(first, second);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A checkpoint trained on human data alone (the ablation's shared pre-training) has no
+/// robot statistics: `vlia eval` reports its offline human metrics and says why the robot
+/// evaluations did not run, instead of failing after computing them.
+#[test]
+fn eval_of_a_pretraining_checkpoint_gives_the_human_metrics() {
+    let dir = std::env::temp_dir().join(format!("vlia-cli-pretrain-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let smoke = std::fs::read_to_string(workspace_root().join("experiments/configs/smoke.toml"))
+        .unwrap()
+        .replace("name = \"smoke\"", "name = \"smoke-pretrain\"")
+        .replace("\nsteps = 20", "\nsteps = 0")
+        .replace("pretrain_steps = 20", "pretrain_steps = 10")
+        .replace("robot_demos = 3", "robot_demos = 0");
+    assert!(
+        smoke.contains("\nsteps = 0"),
+        "the smoke config changed shape"
+    );
+    let config = dir.join("pretrain.toml");
+    std::fs::write(&config, smoke).unwrap();
+    let config = config.to_str().unwrap();
+    let out = vlia_in(&dir, &["train", "--config", config]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let run = dir.join("runs/smoke-pretrain");
+    let checkpoint = run.join("checkpoints/step_0000010.safetensors");
+    let out = vlia_in(
+        &dir,
+        &[
+            "eval",
+            "--config",
+            config,
+            "--checkpoint",
+            checkpoint.to_str().unwrap(),
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let report = text(&out.stdout);
+    assert!(report.contains("| intention |"), "{report}");
+    assert!(report.contains("not run"), "{report}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("eval/eval.json")).unwrap()).unwrap();
+    assert!(json["offline"]["fingertip_error_cm"].as_f64().unwrap() > 0.0);
+    assert_eq!(json["closed_loop"].as_array().unwrap().len(), 0);
+    assert!(json["counterfactual"].is_null());
+    let reason = json["robot_skipped"].as_str().unwrap();
+    assert!(reason.contains("`aloha`"), "{reason}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

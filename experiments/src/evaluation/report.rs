@@ -41,6 +41,10 @@ pub struct EvalReport {
     /// Only when the model predicts intention.
     pub intention_transfer: Option<TransferSummary>,
     pub counterfactual: Option<CounterfactualSummary>,
+    /// Why the robot evaluations (closed loop, transfer, counterfactual) did not run:
+    /// a checkpoint that never saw robot data (a shared pre-training) cannot act.
+    #[serde(default)]
+    pub robot_skipped: Option<String>,
     pub seconds: f64,
 }
 
@@ -118,11 +122,22 @@ pub fn evaluate(
     let mut held_out = offline::held_out_world(setup)?;
     let predictions = offline::predict(setup, model, stats, &mut held_out, options.cot, device)?;
     let offline_metrics = offline::metrics(&predictions)?;
-    let episodes: usize = options
-        .splits
-        .iter()
-        .map(|&s| closed_loop::trials(setup, s))
-        .sum();
+    let robot = setup.robot.name();
+    let robot_skipped = stats.get(robot).is_err().then(|| {
+        format!(
+            "the checkpoint has no normalisation statistics for the robot `{robot}` (it was trained on human data only, e.g. a shared pre-training): only the offline human metrics apply"
+        )
+    });
+    if let Some(reason) = &robot_skipped {
+        options.progress.say(&format!(
+            "closed loop, transfer and counterfactual skipped: {reason}"
+        ));
+    }
+    let splits: &[Split] = match robot_skipped {
+        Some(_) => &[],
+        None => &options.splits,
+    };
+    let episodes: usize = splits.iter().map(|&s| closed_loop::trials(setup, s)).sum();
     let bar = options.progress.bar(
         episodes as u64,
         &format!("closed loop {}", setup.config.run.name),
@@ -132,7 +147,7 @@ pub fn evaluate(
         setup,
         model,
         stats,
-        &options.splits,
+        splits,
         options.cot,
         device,
         &mut || {
@@ -147,7 +162,8 @@ pub fn evaluate(
     // With an oracle intention the "predicted" gaze is the given one: nothing to score.
     let predicts = options.cot
         && setup.builder.head.tokens_per_intention() > 0
-        && !setup.config.eval.oracle_intention;
+        && !setup.config.eval.oracle_intention
+        && robot_skipped.is_none();
     let transfer = if predicts {
         closed_loop::transfer(&results, size)
     } else {
@@ -174,6 +190,7 @@ pub fn evaluate(
         closed_loop: closed_loop::summarise(&results),
         intention_transfer: transfer,
         counterfactual,
+        robot_skipped,
         seconds: started.elapsed().as_secs_f64(),
     })
 }
@@ -215,6 +232,12 @@ impl EvalReport {
             ));
         }
         s.push('\n');
+        if let Some(reason) = &self.robot_skipped {
+            s.push_str(&format!(
+                "Closed loop, intention transfer and counterfactual following: not run, {reason}.\n"
+            ));
+            return s;
+        }
         s.push_str(&format!(
             "Closed loop (CoT {}{}):\n\n| split | success (95% interval) | grasped the instructed object | median closest approach, cm (grasp < 3) | mean steps |\n|---|---|---|---|---|\n",
             if self.cot { "on" } else { "off" },

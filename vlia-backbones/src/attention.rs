@@ -16,17 +16,36 @@ pub fn merge_heads(x: Tensor<4>) -> Tensor<3> {
     x.swap_dims(1, 2).reshape([b, s, h * d])
 }
 
-/// Repeats each of `kv_heads` heads `heads / kv_heads` times (grouped-query attention):
-/// query head `h` uses key head `h / (heads / kv_heads)`.
-pub fn repeat_kv(x: Tensor<4>, heads: usize) -> Tensor<4> {
-    let [b, kv, s, d] = x.dims();
-    if kv == heads {
-        return x;
+/// Grouped-query attention: query head `h` attends with key / value head
+/// `h / (heads / kv_heads)`. The query heads that share a key head are stacked along the
+/// query axis, so each key head is one matrix product and keys and values are never
+/// repeated (repeating them was 2.4% of a training step in copies, docs/NOTES.md session
+/// 12). The same attention as [`attend`] on keys and values repeated per query head.
+///
+/// # Shapes
+/// - q: `[batch, heads, seq_q, head_dim]`; k, v: `[batch, kv_heads, seq_k, head_dim]`
+/// - mask: `[batch or 1, 1, seq_q, seq_k]`
+pub fn attend_grouped(
+    q: Tensor<4>,
+    k: Tensor<4>,
+    v: Tensor<4>,
+    mask: Option<Tensor<4, Bool>>,
+) -> Tensor<4> {
+    let [b, heads, seq_q, head_dim] = q.dims();
+    let kv_heads = k.dims()[1];
+    if kv_heads == heads {
+        return attend(q, k, v, mask);
     }
-    let rep = heads / kv;
-    x.reshape([b, kv, 1, s, d])
-        .repeat_dim(2, rep)
-        .reshape([b, heads, s, d])
+    let group = heads / kv_heads;
+    // Head-major rows: row (g, i) of key head j is query i of head j * group + g.
+    let q = q.reshape([b, kv_heads, group * seq_q, head_dim]);
+    let mask = mask.map(|mask| {
+        let [mb, _, mq, mk] = mask.dims();
+        mask.reshape([mb, 1, 1, mq, mk])
+            .repeat_dim(2, group)
+            .reshape([mb, 1, group * mq, mk])
+    });
+    attend(q, k, v, mask).reshape([b, heads, seq_q, head_dim])
 }
 
 /// The score a masked key gets: finite, so that a row masked everywhere cannot produce
@@ -111,6 +130,57 @@ mod tests {
             let diff = max_abs_difference(a, b);
             println!("{name}: max |difference| {diff:e}");
             assert!(diff < 1e-5, "{name} differs by {diff}");
+        }
+    }
+
+    /// Grouped-query attention equals attention on keys and values repeated per query
+    /// head (values and gradients), for one and for two key heads, with a mask.
+    #[test]
+    fn grouped_attention_equals_attention_on_repeated_keys() {
+        let device = Device::flex().autodiff();
+        let (b, heads, seq, d) = (2, 4, 7, 8);
+        let blocks = [0u32, 0, 0, 1, 1, 2, 2];
+        let mask = crate::mask::block_causal_mask(&blocks, 0, 7, b, &device).unwrap();
+        for kv_heads in [1, 2] {
+            let normal = |shape: [usize; 4]| {
+                Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device)
+            };
+            let q = normal([b, heads, seq, d]);
+            let (k, v) = (normal([b, kv_heads, seq, d]), normal([b, kv_heads, seq, d]));
+            let w = normal([b, heads, seq, d]);
+            let run = |f: &dyn Fn(Tensor<4>, Tensor<4>, Tensor<4>) -> Tensor<4>| {
+                let (q, k, v) = (
+                    q.clone().require_grad(),
+                    k.clone().require_grad(),
+                    v.clone().require_grad(),
+                );
+                let y = f(q.clone(), k.clone(), v.clone());
+                let grads = (y.clone() * w.clone()).sum().backward();
+                let flat = |t: Tensor<4>| -> Vec<f32> { t.into_data().try_to_vec().unwrap() };
+                [
+                    flat(y),
+                    flat(q.grad(&grads).unwrap()),
+                    flat(k.grad(&grads).unwrap()),
+                    flat(v.grad(&grads).unwrap()),
+                ]
+            };
+            let repeat = |x: Tensor<4>| {
+                x.reshape([b, kv_heads, 1, seq, d])
+                    .repeat_dim(2, heads / kv_heads)
+                    .reshape([b, heads, seq, d])
+            };
+            let grouped = run(&|q, k, v| attend_grouped(q, k, v, Some(mask.clone())));
+            let repeated = run(&|q, k, v| attend(q, repeat(k), repeat(v), Some(mask.clone())));
+            for (name, (a, b)) in ["output", "dq", "dk", "dv"]
+                .iter()
+                .zip(grouped.iter().zip(&repeated))
+            {
+                let diff = max_abs_difference(a, b);
+                assert!(
+                    diff < 1e-5,
+                    "{kv_heads} key heads: {name} differs by {diff}"
+                );
+            }
         }
     }
 }

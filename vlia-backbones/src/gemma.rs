@@ -7,7 +7,7 @@ use crate::activation::gelu_tanh;
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::prelude::*;
 
-use crate::attention::{attend, merge_heads, repeat_kv, split_heads};
+use crate::attention::{attend_grouped, merge_heads, split_heads};
 use crate::kv_cache::{KvCache, LayerCache};
 use crate::rms_norm::{GemmaRmsNorm, GemmaRmsNormConfig};
 use crate::rotary::Rotary;
@@ -140,12 +140,7 @@ impl GemmaAttention {
         v: Tensor<4>,
         mask: Option<Tensor<4, Bool>>,
     ) -> Tensor<3> {
-        let out = attend(
-            q,
-            repeat_kv(k, self.num_heads),
-            repeat_kv(v, self.num_heads),
-            mask,
-        );
+        let out = attend_grouped(q, k, v, mask);
         self.o_proj.forward(merge_heads(out))
     }
 }

@@ -241,6 +241,15 @@ fn vlia_in(dir: &Path, args: &[&str]) -> Output {
         .expect("the vlia binary runs")
 }
 
+/// `vlia eval` of `checkpoint` with `config`, run in `dir`.
+fn eval_in(dir: &Path, config: &str, checkpoint: &Path) -> Output {
+    let checkpoint = checkpoint.to_str().unwrap();
+    vlia_in(
+        dir,
+        &["eval", "--config", config, "--checkpoint", checkpoint],
+    )
+}
+
 #[test]
 fn train_then_eval_the_smoke_config() {
     let dir = std::env::temp_dir().join(format!("vlia-cli-train-{}", std::process::id()));
@@ -267,16 +276,10 @@ fn train_then_eval_the_smoke_config() {
     assert_eq!(lines.lines().count(), 40);
     assert!(run.join("loss_curve.png").exists());
 
-    let checkpoint = run.join("checkpoints/step_0000040.safetensors");
-    let out = vlia_in(
+    let out = eval_in(
         &dir,
-        &[
-            "eval",
-            "--config",
-            config,
-            "--checkpoint",
-            checkpoint.to_str().unwrap(),
-        ],
+        config,
+        &run.join("checkpoints/step_0000040.safetensors"),
     );
     assert!(out.status.success(), "{}", text(&out.stderr));
     let report = text(&out.stdout);
@@ -347,16 +350,10 @@ fn eval_of_a_pretraining_checkpoint_gives_the_human_metrics() {
     let out = vlia_in(&dir, &["train", "--config", config]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let run = dir.join("runs/smoke-pretrain");
-    let checkpoint = run.join("checkpoints/step_0000010.safetensors");
-    let out = vlia_in(
+    let out = eval_in(
         &dir,
-        &[
-            "eval",
-            "--config",
-            config,
-            "--checkpoint",
-            checkpoint.to_str().unwrap(),
-        ],
+        config,
+        &run.join("checkpoints/step_0000010.safetensors"),
     );
     assert!(out.status.success(), "{}", text(&out.stderr));
     let report = text(&out.stdout);

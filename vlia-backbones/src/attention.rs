@@ -91,6 +91,40 @@ mod tests {
     use burn::tensor::module::attention;
     use burn::tensor::ops::AttentionModuleOptions;
 
+    /// An attention `f` of `(q, k, v)`: its output and the gradients of `q`, `k` and `v`
+    /// under the loss `sum(f(q, k, v) * w)`, flattened.
+    fn output_and_grads(
+        [q, k, v, w]: [&Tensor<4>; 4],
+        f: &dyn Fn(Tensor<4>, Tensor<4>, Tensor<4>) -> Tensor<4>,
+    ) -> [Vec<f32>; 4] {
+        let (q, k, v) = (
+            q.clone().require_grad(),
+            k.clone().require_grad(),
+            v.clone().require_grad(),
+        );
+        let y = f(q.clone(), k.clone(), v.clone());
+        let grads = (y.clone() * w.clone()).sum().backward();
+        let flat = |t: Tensor<4>| -> Vec<f32> { t.into_data().try_to_vec().unwrap() };
+        [
+            flat(y),
+            flat(q.grad(&grads).unwrap()),
+            flat(k.grad(&grads).unwrap()),
+            flat(v.grad(&grads).unwrap()),
+        ]
+    }
+
+    /// Output and gradients agree within 1e-5.
+    fn assert_close(ours: &[Vec<f32>; 4], reference: &[Vec<f32>; 4], case: &str) {
+        for (name, (a, b)) in ["output", "dq", "dk", "dv"]
+            .iter()
+            .zip(ours.iter().zip(reference))
+        {
+            let diff = max_abs_difference(a, b);
+            println!("{case} {name}: max |difference| {diff:e}");
+            assert!(diff < 1e-5, "{case}: {name} differs by {diff}");
+        }
+    }
+
     /// The written-out attention against Burn's module op, values and gradients of all
     /// three inputs, with a block-causal mask.
     #[test]
@@ -98,39 +132,16 @@ mod tests {
         let device = Device::flex().autodiff();
         let shape = [2, 3, 7, 8];
         let input = || Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
-        let (q, k, v) = (input(), input(), input());
+        let (q, k, v, w) = (input(), input(), input(), input());
         let blocks = [0u32, 0, 0, 1, 1, 2, 2];
         let mask = crate::mask::block_causal_mask(&blocks, 0, 7, 2, &device).unwrap();
-        let w = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
-        let run = |f: &dyn Fn(Tensor<4>, Tensor<4>, Tensor<4>) -> Tensor<4>| {
-            let (q, k, v) = (
-                q.clone().require_grad(),
-                k.clone().require_grad(),
-                v.clone().require_grad(),
-            );
-            let y = f(q.clone(), k.clone(), v.clone());
-            let grads = (y.clone() * w.clone()).sum().backward();
-            let flat = |t: Tensor<4>| -> Vec<f32> { t.into_data().try_to_vec().unwrap() };
-            [
-                flat(y),
-                flat(q.grad(&grads).unwrap()),
-                flat(k.grad(&grads).unwrap()),
-                flat(v.grad(&grads).unwrap()),
-            ]
-        };
-        let ours = run(&|q, k, v| attend(q, k, v, Some(mask.clone())));
-        let burns = run(&|q, k, v| {
+        let inputs = [&q, &k, &v, &w];
+        let ours = output_and_grads(inputs, &|q, k, v| attend(q, k, v, Some(mask.clone())));
+        let burns = output_and_grads(inputs, &|q, k, v| {
             let mask = mask.clone().repeat_dim(1, 3);
             attention(q, k, v, Some(mask), None, AttentionModuleOptions::default())
         });
-        for (name, (a, b)) in ["output", "dq", "dk", "dv"]
-            .iter()
-            .zip(ours.iter().zip(&burns))
-        {
-            let diff = max_abs_difference(a, b);
-            println!("{name}: max |difference| {diff:e}");
-            assert!(diff < 1e-5, "{name} differs by {diff}");
-        }
+        assert_close(&ours, &burns, "Burn's attention");
     }
 
     /// Grouped-query attention equals attention on keys and values repeated per query
@@ -141,46 +152,24 @@ mod tests {
         let (b, heads, seq, d) = (2, 4, 7, 8);
         let blocks = [0u32, 0, 0, 1, 1, 2, 2];
         let mask = crate::mask::block_causal_mask(&blocks, 0, 7, b, &device).unwrap();
+        let normal =
+            |shape: [usize; 4]| Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
         for kv_heads in [1, 2] {
-            let normal = |shape: [usize; 4]| {
-                Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device)
-            };
-            let q = normal([b, heads, seq, d]);
+            let (q, w) = (normal([b, heads, seq, d]), normal([b, heads, seq, d]));
             let (k, v) = (normal([b, kv_heads, seq, d]), normal([b, kv_heads, seq, d]));
-            let w = normal([b, heads, seq, d]);
-            let run = |f: &dyn Fn(Tensor<4>, Tensor<4>, Tensor<4>) -> Tensor<4>| {
-                let (q, k, v) = (
-                    q.clone().require_grad(),
-                    k.clone().require_grad(),
-                    v.clone().require_grad(),
-                );
-                let y = f(q.clone(), k.clone(), v.clone());
-                let grads = (y.clone() * w.clone()).sum().backward();
-                let flat = |t: Tensor<4>| -> Vec<f32> { t.into_data().try_to_vec().unwrap() };
-                [
-                    flat(y),
-                    flat(q.grad(&grads).unwrap()),
-                    flat(k.grad(&grads).unwrap()),
-                    flat(v.grad(&grads).unwrap()),
-                ]
-            };
             let repeat = |x: Tensor<4>| {
                 x.reshape([b, kv_heads, 1, seq, d])
                     .repeat_dim(2, heads / kv_heads)
                     .reshape([b, heads, seq, d])
             };
-            let grouped = run(&|q, k, v| attend_grouped(q, k, v, Some(mask.clone())));
-            let repeated = run(&|q, k, v| attend(q, repeat(k), repeat(v), Some(mask.clone())));
-            for (name, (a, b)) in ["output", "dq", "dk", "dv"]
-                .iter()
-                .zip(grouped.iter().zip(&repeated))
-            {
-                let diff = max_abs_difference(a, b);
-                assert!(
-                    diff < 1e-5,
-                    "{kv_heads} key heads: {name} differs by {diff}"
-                );
-            }
+            let inputs = [&q, &k, &v, &w];
+            let grouped = output_and_grads(inputs, &|q, k, v| {
+                attend_grouped(q, k, v, Some(mask.clone()))
+            });
+            let repeated = output_and_grads(inputs, &|q, k, v| {
+                attend(q, repeat(k), repeat(v), Some(mask.clone()))
+            });
+            assert_close(&grouped, &repeated, &format!("{kv_heads} key heads"));
         }
     }
 }

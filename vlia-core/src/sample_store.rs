@@ -200,13 +200,12 @@ pub fn read_samples(path: &Path) -> Result<Vec<Sample>> {
     expect(&hands, &[n, horizon, 2], "hand_masks")?;
     expect(&gaze, &[n, 2], "gaze")?;
     expect(&gaze_valid, &[n], "gaze_valid")?;
-    let padding = match has_padding {
-        true => {
-            let padding = get("action_is_pad", Dtype::U8)?;
-            expect(&padding, &[n, horizon], "action_is_pad")?;
-            padding.data().iter().map(|&b| b != 0).collect()
-        }
-        false => vec![false; n * horizon],
+    let padding = if has_padding {
+        let padding = get("action_is_pad", Dtype::U8)?;
+        expect(&padding, &[n, horizon], "action_is_pad")?;
+        padding.data().iter().map(|&b| b != 0).collect()
+    } else {
+        vec![false; n * horizon]
     };
     if instructions.len() != n || embodiments.len() != n {
         return Err(bad(format!(

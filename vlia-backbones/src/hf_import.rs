@@ -3,7 +3,8 @@
 //! Three key layouts are accepted (see REFERENCE.md 5): Google's published names
 //! (`vision_tower.vision_model.*`, `language_model.model.*`), the names transformers 5.x
 //! writes (`vision_tower.embeddings.*`, ...) and its in-memory names (`model.*`,
-//! `lm_head.weight`). All are reduced to one canonical form first. Every problem is
+//! `lm_head.weight`), from one file or from shards (see [`crate::safetensors_checkpoint`]).
+//! All are reduced to one canonical form first. Every problem is
 //! collected, so one error lists all missing, unexpected and mis-shaped keys.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -11,13 +12,13 @@ use std::path::Path;
 
 use burn::module::Param;
 use burn::prelude::*;
-use burn::tensor::DType;
-use safetensors::{Dtype, SafeTensors};
+use vlia_core::config_diff::value_differences;
 
 use crate::error::{BackboneError, Result};
 use crate::gemma::Gemma;
 use crate::hf_config::{HfPaliGemmaConfig, read_hf_config};
-use crate::paligemma::PaliGemma;
+use crate::paligemma::{PaliGemma, PaliGemmaConfig};
+use crate::safetensors_checkpoint::SafetensorsCheckpoint;
 use crate::siglip::Siglip;
 
 /// The canonical name of a checkpoint key: without `model.`, `vision_model.` or the
@@ -36,51 +37,35 @@ pub fn canonical_key(key: &str) -> String {
 /// The tensors of a checkpoint by canonical name, handing each out once and recording
 /// every problem.
 struct Weights {
-    tensors: BTreeMap<String, (String, TensorData)>,
+    checkpoint: SafetensorsCheckpoint,
+    /// Canonical name -> the name in the checkpoint.
+    names: BTreeMap<String, String>,
     used: BTreeSet<String>,
     missing: Vec<String>,
     mis_shaped: Vec<(String, Vec<usize>, Vec<usize>)>,
+    /// The first read that failed (the load stops with it).
+    read_error: Option<BackboneError>,
     device: Device,
 }
 
 impl Weights {
-    fn read(path: &Path, device: &Device) -> Result<Self> {
-        let bad = |message: String| BackboneError::BadFile {
-            path: path.to_path_buf(),
-            message,
-        };
-        let bytes = std::fs::read(path).map_err(|source| BackboneError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let file = SafeTensors::deserialize(&bytes)
-            .map_err(|e| bad(format!("not a safetensors file: {e}")))?;
-        let mut tensors = BTreeMap::new();
-        for (key, view) in file.tensors() {
-            let dtype = match view.dtype() {
-                Dtype::F32 => DType::F32,
-                Dtype::F16 => DType::F16,
-                Dtype::BF16 => DType::BF16,
-                other => {
-                    return Err(bad(format!(
-                        "tensor `{key}` has dtype {other:?}; only f32, f16 and bf16 are read"
-                    )));
-                }
-            };
-            let data =
-                TensorData::from_bytes_vec(view.data().to_vec(), view.shape().to_vec(), dtype)
-                    .convert::<f32>();
-            if let Some((previous, _)) = tensors.insert(canonical_key(&key), (key.clone(), data)) {
-                return Err(bad(format!(
-                    "keys `{previous}` and `{key}` name the same weight"
-                )));
+    fn new(checkpoint: SafetensorsCheckpoint, device: &Device) -> Result<Self> {
+        let mut names = BTreeMap::new();
+        for key in checkpoint.names() {
+            if let Some(previous) = names.insert(canonical_key(key), key.to_string()) {
+                return Err(BackboneError::BadFile {
+                    path: checkpoint.path().to_path_buf(),
+                    message: format!("keys `{previous}` and `{key}` name the same weight"),
+                });
             }
         }
         Ok(Weights {
-            tensors,
+            checkpoint,
+            names,
             used: BTreeSet::new(),
             missing: Vec::new(),
             mis_shaped: Vec::new(),
+            read_error: None,
             device: device.clone(),
         })
     }
@@ -88,22 +73,34 @@ impl Weights {
     /// The tensor `name` with the PyTorch shape `shape`, or `None` (recorded) if absent or
     /// mis-shaped.
     fn take<const D: usize>(&mut self, name: &str, shape: [usize; D]) -> Option<Tensor<D>> {
-        let Some((original, data)) = self.tensors.get(name) else {
+        let Some(original) = self.names.get(name).cloned() else {
             self.missing.push(name.to_string());
             return None;
         };
         self.used.insert(name.to_string());
-        if data.shape().as_slice() != shape {
+        let stored = self.checkpoint.shape(&original).unwrap_or_default();
+        if stored != shape {
             self.mis_shaped
-                .push((original.clone(), shape.to_vec(), data.shape().to_vec()));
+                .push((original, shape.to_vec(), stored.to_vec()));
             return None;
         }
-        Some(Tensor::<D>::from_data(data.clone(), &self.device))
+        if self.read_error.is_some() {
+            return None;
+        }
+        match self.checkpoint.read_f32(&original)? {
+            Ok(data) => Some(Tensor::<D>::from_data(data, &self.device)),
+            Err(e) => {
+                self.read_error = Some(e);
+                None
+            }
+        }
     }
 
-    /// Sets `param` from `name` (PyTorch shape of the current parameter).
+    /// Sets `param` from `name` (PyTorch shape of the current parameter). The shape is
+    /// read without initialising the parameter: a model built for loading never fills
+    /// its weights with random values first.
     fn set<const D: usize>(&mut self, param: &mut Param<Tensor<D>>, name: &str) {
-        let shape = param.val().dims();
+        let shape = param.lazy_shape().dims::<D>();
         if let Some(t) = self.take(name, shape) {
             *param = Param::from_tensor(t);
         }
@@ -111,7 +108,7 @@ impl Weights {
 
     /// A Linear's weight (stored `[out, in]` by PyTorch, `[in, out]` by Burn) and bias.
     fn linear(&mut self, linear: &mut burn::nn::Linear, prefix: &str) {
-        let [d_in, d_out] = linear.weight.val().dims();
+        let [d_in, d_out] = linear.weight.lazy_shape().dims::<2>();
         if let Some(w) = self.take(&format!("{prefix}.weight"), [d_out, d_in]) {
             linear.weight = Param::from_tensor(w.transpose());
         }
@@ -127,19 +124,22 @@ impl Weights {
         }
     }
 
-    fn finish(self, path: &Path) -> Result<()> {
+    fn finish(self) -> Result<()> {
+        if let Some(e) = self.read_error {
+            return Err(e);
+        }
         // A tied lm_head may be stored or not; it is never a separate weight here.
         let unexpected: Vec<String> = self
-            .tensors
+            .names
             .iter()
             .filter(|(name, _)| !self.used.contains(*name) && name.as_str() != "lm_head.weight")
-            .map(|(_, (original, _))| original.clone())
+            .map(|(_, original)| original.clone())
             .collect();
         if self.missing.is_empty() && unexpected.is_empty() && self.mis_shaped.is_empty() {
             return Ok(());
         }
         Err(BackboneError::WeightMismatch {
-            path: path.to_path_buf(),
+            path: self.checkpoint.path().to_path_buf(),
             missing: self.missing,
             unexpected,
             mis_shaped: self.mis_shaped,
@@ -211,25 +211,63 @@ fn load_decoder(w: &mut Weights, d: &mut Gemma) {
     w.set(&mut d.norm.weight, "language_model.norm.weight");
 }
 
-/// Loads `model.safetensors` with the architecture of `config`.
-pub fn load_paligemma_weights(
-    path: &Path,
-    config: &HfPaliGemmaConfig,
+/// Sets every weight of `model` (built with the checkpoint's sizes) from `checkpoint`.
+/// All problems are reported together: missing, unexpected and mis-shaped keys.
+pub fn load_paligemma_into(
+    mut model: PaliGemma,
+    checkpoint: SafetensorsCheckpoint,
     device: &Device,
 ) -> Result<PaliGemma> {
-    let mut weights = Weights::read(path, device)?;
-    let mut model = config.model.init(device);
+    let mut weights = Weights::new(checkpoint, device)?;
     load_vision(&mut weights, &mut model.vision);
     weights.linear(&mut model.projector, "multi_modal_projector.linear");
     load_decoder(&mut weights, &mut model.decoder);
-    weights.finish(path)?;
+    weights.finish()?;
     Ok(model)
 }
 
-/// Loads a checkpoint directory as HF writes it (`model.safetensors` + `config.json`).
+/// Loads `checkpoint` with the architecture of `config`.
+pub fn load_paligemma_weights(
+    checkpoint: SafetensorsCheckpoint,
+    config: &HfPaliGemmaConfig,
+    device: &Device,
+) -> Result<PaliGemma> {
+    // The freshly built model's weights are lazy: the ones loaded are never initialised.
+    load_paligemma_into(config.model.init(device), checkpoint, device)
+}
+
+/// Loads the Hugging Face PaliGemma folder `dir` into `model`, which was built with
+/// `sizes` (as VLIA builds its VLM). The folder's `config.json` must describe the same
+/// sizes: each difference is named, rather than hundreds of mis-shaped weights.
+pub fn load_hf_paligemma_into(
+    model: PaliGemma,
+    sizes: &PaliGemmaConfig,
+    dir: &Path,
+    device: &Device,
+) -> Result<PaliGemma> {
+    let config_path = dir.join("config.json");
+    let config = read_hf_config(&config_path)?;
+    let differences = value_differences(&config.model, sizes);
+    if !differences.is_empty() {
+        let listed: Vec<String> = differences.iter().map(ToString::to_string).collect();
+        return Err(BackboneError::BadFile {
+            path: config_path,
+            message: format!(
+                "this checkpoint's VLM has other sizes than the model (checkpoint vs model): {}; choose model.preset and [model.size] (and the image size and tokenizer) to match it",
+                listed.join(", ")
+            ),
+        });
+    }
+    load_paligemma_into(model, SafetensorsCheckpoint::open_dir(dir)?, device)
+}
+
+/// Loads a checkpoint folder as Hugging Face writes it: `config.json` with
+/// `model.safetensors`, or with `model.safetensors.index.json` and its shards. f16 and
+/// bf16 weights are converted to f32.
 pub fn load_hf_paligemma(dir: &Path, device: &Device) -> Result<(PaliGemma, HfPaliGemmaConfig)> {
     let config = read_hf_config(&dir.join("config.json"))?;
-    let model = load_paligemma_weights(&dir.join("model.safetensors"), &config, device)?;
+    let checkpoint = SafetensorsCheckpoint::open_dir(dir)?;
+    let model = load_paligemma_weights(checkpoint, &config, device)?;
     Ok((model, config))
 }
 

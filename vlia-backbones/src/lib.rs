@@ -4,8 +4,9 @@
 //! decoder with grouped-query attention, rotate-half RoPE, Gemma RMSNorm and a KV cache
 //! ([`gemma`], [`rms_norm`], [`rotary`], [`kv_cache`]), their PaliGemma composition with
 //! presets from `tiny` to `paligemma-3b-224` ([`paligemma`]), and block-causal
-//! (prefix-LM) masks ([`mask`]), fused flex kernels for the softmax and GELU ([`fused`]), and import of Hugging Face PaliGemma checkpoints
-//! ([`hf_config`], [`hf_import`], [`hf_logits`]).
+//! (prefix-LM) masks ([`mask`]), fused flex kernels for the softmax and GELU ([`fused`]), and import of Hugging Face PaliGemma checkpoints,
+//! single-file or sharded, f32/f16/bf16 ([`hf_config`], [`safetensors_checkpoint`],
+//! [`hf_import`], [`hf_logits`]).
 
 pub mod activation;
 pub mod attention;
@@ -20,6 +21,7 @@ pub mod mask;
 pub mod paligemma;
 pub mod rms_norm;
 pub mod rotary;
+pub mod safetensors_checkpoint;
 pub mod siglip;
 #[cfg(test)]
 mod test_util;

@@ -6,8 +6,9 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use safetensors::SafeTensors;
-use vlia_backbones::hf_import::{canonical_key, load_hf_paligemma};
+use vlia_backbones::hf_import::{canonical_key, load_hf_paligemma, load_hf_paligemma_into};
 use vlia_backbones::hf_logits::{hf_logits, paligemma_logits};
+use vlia_backbones::safetensors_checkpoint::SafetensorsCheckpoint;
 
 fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/tiny_paligemma")
@@ -47,18 +48,92 @@ fn inputs(device: &Device) -> (Tensor<4>, Tensor<2, Int>) {
 
 #[test]
 fn logits_match_transformers() {
-    let device = Device::flex();
-    let (pixels, ids) = inputs(&device);
-    let logits = hf_logits(&fixture(), pixels, ids).unwrap();
-    let (expected, shape) = read_f32(&fixture().join("logits.safetensors"), "logits");
-    assert_eq!(logits.dims().to_vec(), shape);
-    let got: Vec<f32> = logits.into_data().try_to_vec().unwrap();
-    let worst = got
-        .iter()
-        .zip(&expected)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let worst = max_logit_difference(&fixture(), &fixture().join("logits.safetensors"));
     println!("max |logit difference| vs transformers = {worst:e}");
+    assert!(worst < 1e-4, "max |logit difference| = {worst}");
+}
+
+fn max_logit_difference(dir: &Path, expected: &Path) -> f32 {
+    let (pixels, ids) = inputs(&Device::flex());
+    let logits = hf_logits(dir, pixels, ids).unwrap();
+    let (expected, shape) = read_f32(expected, "logits");
+    assert_eq!(logits.dims().to_vec(), shape);
+    largest_difference(&logits.into_data().try_to_vec().unwrap(), &expected)
+}
+
+fn largest_difference(got: &[f32], expected: &[f32]) -> f32 {
+    got.iter()
+        .zip(expected)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max)
+}
+
+#[test]
+fn a_sharded_bf16_checkpoint_gives_the_logits_of_transformers() {
+    // `fixtures/make_sharded_bf16.py`: the same model cast to bf16 and saved by
+    // transformers in shards; its logits computed in f32 from the bf16 weights.
+    let dir = fixture().with_file_name("tiny_paligemma_sharded_bf16");
+    let checkpoint = SafetensorsCheckpoint::open_dir(&dir).unwrap();
+    assert!(checkpoint.path().ends_with("model.safetensors.index.json"));
+    let shards = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter(|e| {
+            let name = e.as_ref().unwrap().file_name();
+            let name = name.to_string_lossy();
+            name.starts_with("model-") && name.ends_with(".safetensors")
+        })
+        .count();
+    assert!(shards >= 2, "{shards} shard(s)");
+    let embed = "language_model.model.embed_tokens.weight";
+    let name = checkpoint
+        .names()
+        .find(|n| canonical_key(n) == canonical_key(embed))
+        .unwrap()
+        .to_string();
+    assert_eq!(
+        checkpoint.stored_dtype(&name),
+        Some(burn::tensor::DType::BF16)
+    );
+    let worst = max_logit_difference(&dir, &dir.join("logits.safetensors"));
+    println!("sharded bf16: max |logit difference| vs transformers = {worst:e}");
+    assert!(worst < 1e-4, "max |logit difference| = {worst}");
+    // bf16 rounding moves the logits well past that tolerance, so the comparison above
+    // could not pass with the f32 weights by accident.
+    let rounding = max_logit_difference(&fixture(), &dir.join("logits.safetensors"));
+    assert!(
+        rounding > 1e-3,
+        "bf16 changed the logits by only {rounding}"
+    );
+}
+
+#[test]
+fn a_vlm_of_other_sizes_is_refused_with_each_difference_named() {
+    let device = Device::flex();
+    let (_, config) = load_hf_paligemma(&fixture(), &device).unwrap();
+    let mut sizes = config.model.clone();
+    sizes.decoder.width = 64;
+    sizes.vision.image_size = 32;
+    let err = load_hf_paligemma_into(sizes.init(&device), &sizes, &fixture(), &device)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("decoder.width: 48 vs 64"), "{err}");
+    assert!(err.contains("vision.image_size: 28 vs 32"), "{err}");
+    // With the checkpoint's own sizes the same call loads it.
+    let model = load_hf_paligemma_into(
+        config.model.init(&device),
+        &config.model,
+        &fixture(),
+        &device,
+    )
+    .unwrap();
+    let (pixels, ids) = inputs(&device);
+    let got: Vec<f32> = paligemma_logits(&model, config.image_token_index, pixels, ids)
+        .unwrap()
+        .into_data()
+        .try_to_vec()
+        .unwrap();
+    let (expected, _) = read_f32(&fixture().join("logits.safetensors"), "logits");
+    let worst = largest_difference(&got, &expected);
     assert!(worst < 1e-4, "max |logit difference| = {worst}");
 }
 

@@ -2,6 +2,7 @@
 //! resume or evaluate a checkpoint with a config that changes what its weights mean, and
 //! saying exactly what to fix.
 
+use serde::Serialize;
 use serde_json::Value;
 
 use crate::config::ExperimentConfig;
@@ -24,7 +25,12 @@ impl std::fmt::Display for Difference {
 /// Every leaf key on which `left` and `right` differ, in key order. Lists (such as
 /// `embodiments`) are compared whole.
 pub fn differences(left: &ExperimentConfig, right: &ExperimentConfig) -> Vec<Difference> {
-    let as_value = |c: &ExperimentConfig| serde_json::to_value(c).expect("configs serialise");
+    value_differences(left, right)
+}
+
+/// [`differences`] for any two values that serialise to objects (model sizes, say).
+pub fn value_differences<T: Serialize>(left: &T, right: &T) -> Vec<Difference> {
+    let as_value = |c: &T| serde_json::to_value(c).expect("configs serialise");
     let mut out = Vec::new();
     walk("", Some(&as_value(left)), Some(&as_value(right)), &mut out);
     out

@@ -6,7 +6,8 @@ use std::path::Path;
 
 use burn::prelude::*;
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
-use vlia_backbones::hf_logits::hf_logits;
+use vlia_backbones::hf_import::load_hf_paligemma;
+use vlia_backbones::hf_logits::paligemma_logits;
 use vlia_core::DeviceChoice;
 use vlia_core::io::atomic_write;
 
@@ -52,13 +53,24 @@ pub fn run(
         ),
         &device,
     );
-    let logits = hf_logits(checkpoint, pixel_values, input_ids).map_err(|e| e.to_string())?;
+    // Loading and the forward pass are timed apart: at real size (3B) both take a while.
+    let started = std::time::Instant::now();
+    let (model, config) = load_hf_paligemma(checkpoint, &device).map_err(|e| e.to_string())?;
+    let loaded = started.elapsed().as_secs_f64();
+    let started = std::time::Instant::now();
+    let logits = paligemma_logits(&model, config.image_token_index, pixel_values, input_ids)
+        .map_err(|e| e.to_string())?;
     let shape = logits.dims().to_vec();
     let values: Vec<f32> = logits
         .into_data()
         .convert::<f32>()
         .try_to_vec()
         .map_err(|e| format!("{e:?}"))?;
+    println!(
+        "loaded {} parameters in {loaded:.1} s; logits in {:.1} s",
+        model.num_params(),
+        started.elapsed().as_secs_f64()
+    );
     let raw: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
     let view = TensorView::new(Dtype::F32, shape.clone(), &raw).map_err(|e| e.to_string())?;
     let bytes = safetensors::serialize(

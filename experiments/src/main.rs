@@ -99,6 +99,21 @@ enum Command {
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
     },
+    /// Write a LoRA-trained checkpoint with its adapters merged into the weights, and its
+    /// config without `[train.lora]` beside it (`<out>.toml`), for eval and serve.
+    Export {
+        /// A checkpoint written by `vlia train` with `[train.lora]`.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Where to write the merged checkpoint.
+        #[arg(long)]
+        out: PathBuf,
+        /// Merge the LoRA adapters into their weights (W + alpha / rank * A B).
+        #[arg(long)]
+        merge_lora: bool,
+        #[arg(long, default_value = "flex")]
+        device: vlia_core::DeviceChoice,
+    },
     /// Run an ablation TOML: train the variants (sharing what they share), evaluate them
     /// on the same trials, write results.md, results.json and figures.
     Ablate {
@@ -228,6 +243,12 @@ fn main() -> ExitCode {
             cot,
             device,
         } => commands::eval::run(&registry, &checkpoint, &config, cot, device),
+        Command::Export {
+            checkpoint,
+            out,
+            merge_lora,
+            device,
+        } => commands::export::run(&registry, &checkpoint, &out, merge_lora, device),
         Command::Curves { config, device } => commands::curves::run(&registry, &config, device),
         Command::Serve {
             checkpoint,

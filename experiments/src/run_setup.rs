@@ -2,12 +2,13 @@
 //! embodiment GazeWorld drives, the input builder, the model sizes and settings, and the
 //! generated world with its normalisation statistics.
 
+use std::path::Path;
 use std::sync::Arc;
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
-use vlia_backbones::tokenizer::WordTokenizer;
+use vlia_backbones::tokenizer::{PaliGemmaTokenizer, TextTokenizer, WordTokenizer};
 use vlia_core::config::{ExperimentConfig, IntentionEmbedding, WorldConfig};
 use vlia_core::data_sources::{DatasetFormat, DatasetSourceConfig};
 use vlia_core::normalization::DatasetStats;
@@ -48,12 +49,14 @@ impl RunSetup {
                 )));
             }
         }
-        let builder = InputBuilder::new(
-            &config.model,
-            &config.embodiments,
-            registry,
-            Arc::new(WordTokenizer::new(&vlia_sim::language::vocabulary())),
-        )?;
+        let tokenizer: Arc<dyn TextTokenizer> = match &config.model.tokenizer {
+            Some(path) => Arc::new(
+                PaliGemmaTokenizer::from_file(path)
+                    .map_err(|e| ExperimentError::Invalid(format!("model.tokenizer: {e}")))?,
+            ),
+            None => Arc::new(WordTokenizer::new(&vlia_sim::language::vocabulary())),
+        };
+        let builder = InputBuilder::new(&config.model, &config.embodiments, registry, tokenizer)?;
         let robot = builder.embodiments[builder.embodiment_index(ROBOT)?].clone();
         let model_config = vlia_config(
             &config.model,
@@ -116,6 +119,45 @@ impl RunSetup {
         // Burn initialises parameters lazily, on first use; draw them now, under the lock.
         model.visit(&mut TouchParams);
         Ok(model)
+    }
+
+    /// `model` with its VLM loaded from the Hugging Face PaliGemma folder `dir`
+    /// (`train.init_vlm_from`), and the intention embedding started from the vocabulary's
+    /// last rows when `model.intention_embedding = "vocabulary_tail"`.
+    pub fn load_vlm(&self, mut model: Vlia, dir: &Path, device: &Device) -> Result<Vlia> {
+        model.vlm = vlia_backbones::hf_import::load_hf_paligemma_into(
+            model.vlm,
+            &self.model_config.vlm,
+            dir,
+            device,
+        )
+        .map_err(|e| ExperimentError::Invalid(format!("train.init_vlm_from: {e}")))?;
+        let classes = self.builder.head.num_classes();
+        if self.config.model.intention_embedding == IntentionEmbedding::VocabularyTail
+            && classes > 0
+        {
+            let table = model.vlm.decoder.embed_tokens.weight.val();
+            let [rows, width] = table.dims();
+            if classes > rows {
+                return Err(ExperimentError::Invalid(format!(
+                    "model.intention_embedding = \"vocabulary_tail\" needs {classes} rows, the vocabulary has {rows}"
+                )));
+            }
+            let tail = table
+                .slice([rows - classes..rows, 0..width])
+                .flip([0])
+                .detach();
+            model.intention_embed.weight = Param::from_tensor(tail);
+        }
+        Ok(model)
+    }
+
+    /// `model` with the adapters of `train.lora` attached (as it is without one).
+    pub fn with_lora(&self, model: Vlia) -> Vlia {
+        match &self.config.train.lora {
+            Some(lora) => crate::training::lora::apply(model, lora),
+            None => model,
+        }
     }
 
     /// Generates the config's GazeWorld demonstrations, with a progress bar.

@@ -122,6 +122,10 @@ fn bad_configs_fail_naming_key_and_line() {
                 "must be at least 1, got 0",
             ],
         ),
+        (
+            "init_from_and_init_vlm_from.toml",
+            vec![":7:1: `train.init_vlm_from`", "not both"],
+        ),
     ];
     for (file, expected) in cases {
         let path = format!("experiments/configs/invalid/{file}");
@@ -248,6 +252,265 @@ fn eval_in(dir: &Path, config: &str, checkpoint: &Path) -> Output {
         dir,
         &["eval", "--config", config, "--checkpoint", checkpoint],
     )
+}
+
+#[test]
+fn a_paligemma_folder_of_other_sizes_is_refused_before_training() {
+    // The tiny HF fixture is a real PaliGemma folder, but not of the `tiny` preset's sizes:
+    // `vlia train` must name the differences and write nothing.
+    let dir = std::env::temp_dir().join(format!("vlia-cli-init-vlm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let smoke =
+        std::fs::read_to_string(workspace_root().join("experiments/configs/smoke.toml")).unwrap();
+    let fixture = workspace_root().join("vlia-backbones/fixtures/tiny_paligemma_sharded_bf16");
+    let config = smoke.replace(
+        "[train]\n",
+        &format!("[train]\ninit_vlm_from = {:?}\n", fixture.to_str().unwrap()),
+    );
+    assert_ne!(config, smoke);
+    std::fs::write(dir.join("init_vlm.toml"), config).unwrap();
+    let out = vlia_in(&dir, &["train", "--config", "init_vlm.toml"]);
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(err.contains("train.init_vlm_from"), "{err}");
+    assert!(err.contains("decoder.width: 48 vs 64"), "{err}");
+    assert!(
+        !dir.join("runs/smoke/checkpoints/step_0000010.safetensors")
+            .exists()
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn training_starts_from_a_paligemma_folder_with_its_tokenizer() {
+    // A random PaliGemma of the `tiny` preset's sizes, in bf16 shards as transformers
+    // writes them, with the Gemma-type tokenizer it was made for
+    // (vlia-backbones/fixtures/make_vlia_tiny_paligemma.py). The backbone stays frozen
+    // for every step, so the checkpoint must hold the folder's weights exactly, and the
+    // intention embedding the vocabulary's last rows in reverse order.
+    use vlia_backbones::hf_import::canonical_key;
+    use vlia_backbones::safetensors_checkpoint::SafetensorsCheckpoint;
+    let fixtures = workspace_root().join("vlia-backbones/fixtures");
+    let hf_dir = fixtures.join("vlia_tiny_paligemma");
+    let tokenizer = fixtures.join("gemma_tokenizer/tokenizer.json");
+    let dir = std::env::temp_dir().join(format!("vlia-cli-from-hf-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = format!(
+        r#"[run]
+name = "from_paligemma"
+
+[model]
+preset = "tiny"
+horizon = 16
+tokenizer = {tokenizer:?}
+intention_embedding = "vocabulary_tail"
+
+[train]
+init_vlm_from = {hf_dir:?}
+steps = 4
+batch_size = 4
+warmup_steps = 1
+frozen_backbone_steps = 4
+checkpoint_every = 4
+
+[world]
+human_on_task_clips = 4
+human_wild_clips = 4
+robot_demos = 3
+"#
+    );
+    std::fs::write(dir.join("from_hf.toml"), config).unwrap();
+    let out = vlia_in(&dir, &["train", "--config", "from_hf.toml"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+
+    let trained = SafetensorsCheckpoint::open_file(
+        &dir.join("runs/from_paligemma/checkpoints/step_0000004.safetensors"),
+    )
+    .unwrap();
+    let hf = SafetensorsCheckpoint::open_dir(&hf_dir).unwrap();
+    let values = |c: &SafetensorsCheckpoint, name: &str| -> (Vec<f32>, Vec<usize>) {
+        let data = c
+            .read_f32(name)
+            .unwrap_or_else(|| panic!("no tensor `{name}`"))
+            .unwrap();
+        (data.try_to_vec::<f32>().unwrap(), data.shape().to_vec())
+    };
+    let hf_values = |canonical: &str| {
+        let name = hf
+            .names()
+            .find(|n| canonical_key(n) == canonical)
+            .unwrap_or_else(|| panic!("the folder has no `{canonical}`"));
+        values(&hf, name)
+    };
+    let (embed, embed_shape) = hf_values("language_model.embed_tokens.weight");
+    assert_eq!(
+        values(&trained, "model.vlm.decoder.embed_tokens.weight"),
+        (embed.clone(), embed_shape.clone())
+    );
+    assert_eq!(
+        values(&trained, "model.vlm.vision.position_embedding"),
+        hf_values("vision_tower.embeddings.position_embedding.weight")
+    );
+    // PyTorch stores a Linear [out, in], Burn [in, out].
+    let (up, up_shape) = hf_values("language_model.layers.1.mlp.up_proj.weight");
+    let (ours, ours_shape) = values(&trained, "model.vlm.decoder.layers.1.mlp.up_proj.weight");
+    assert_eq!(ours_shape, [up_shape[1], up_shape[0]]);
+    for i in 0..up_shape[1] {
+        for o in 0..up_shape[0] {
+            assert_eq!(ours[i * up_shape[0] + o], up[o * up_shape[1] + i]);
+        }
+    }
+    let (rows, width) = (embed_shape[0], embed_shape[1]);
+    let (intention, shape) = values(&trained, "model.intention_embed.weight");
+    assert_eq!(shape[1], width);
+    for class in 0..shape[0] {
+        let row = rows - 1 - class;
+        assert_eq!(
+            intention[class * width..(class + 1) * width],
+            embed[row * width..(row + 1) * width],
+            "intention class {class} is not vocabulary row {row}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn lora_trains_the_adapters_alone_and_export_merges_them() {
+    use vlia_backbones::hf_import::canonical_key;
+    use vlia_backbones::safetensors_checkpoint::SafetensorsCheckpoint;
+    let fixtures = workspace_root().join("vlia-backbones/fixtures");
+    let hf_dir = fixtures.join("vlia_tiny_paligemma");
+    let tokenizer = fixtures.join("gemma_tokenizer/tokenizer.json");
+    let dir = std::env::temp_dir().join(format!("vlia-cli-lora-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = format!(
+        r#"[run]
+name = "lora"
+
+[model]
+preset = "tiny"
+horizon = 16
+tokenizer = {tokenizer:?}
+
+[train]
+init_vlm_from = {hf_dir:?}
+steps = 4
+batch_size = 4
+warmup_steps = 1
+learning_rate = 1e-2
+checkpoint_every = 4
+
+[train.lora]
+rank = 2
+alpha = 4.0
+targets = ["decoder_attention"]
+fully_trained = ["expert", "intention"]
+
+[eval]
+trials_id = 1
+trials_ood = 1
+held_out_clips = 2
+counterfactual_scenes = 2
+
+[world]
+human_on_task_clips = 4
+human_wild_clips = 4
+robot_demos = 3
+"#
+    );
+    std::fs::write(dir.join("lora.toml"), config).unwrap();
+    let out = vlia_in(&dir, &["train", "--config", "lora.toml"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let trained_path = dir.join("runs/lora/checkpoints/step_0000004.safetensors");
+    let trained = SafetensorsCheckpoint::open_file(&trained_path).unwrap();
+    let hf = SafetensorsCheckpoint::open_dir(&hf_dir).unwrap();
+    let values = |c: &SafetensorsCheckpoint, name: &str| -> Vec<f32> {
+        c.read_f32(name)
+            .unwrap_or_else(|| panic!("no tensor `{name}`"))
+            .unwrap()
+            .try_to_vec::<f32>()
+            .unwrap()
+    };
+    let hf_values = |canonical: &str| {
+        let name = hf.names().find(|n| canonical_key(n) == canonical).unwrap();
+        values(&hf, name)
+    };
+    // The adapted weight and an untouched tower stay the folder's, bit for bit.
+    let q = "model.vlm.decoder.layers.0.attention.q_proj.weight";
+    let hf_q = hf_values("language_model.layers.0.self_attn.q_proj.weight");
+    // Burn stores a Linear [in, out], PyTorch [out, in].
+    let shape = trained.shape(q).unwrap().to_vec();
+    let (d_in, d_out) = (shape[0], shape[1]);
+    let base = values(&trained, q);
+    for i in 0..d_in {
+        for o in 0..d_out {
+            assert_eq!(base[i * d_out + o], hf_q[o * d_in + i], "{q} moved");
+        }
+    }
+    assert_eq!(
+        values(&trained, "model.vlm.vision.position_embedding"),
+        hf_values("vision_tower.embeddings.position_embedding.weight")
+    );
+    let a = values(&trained, &format!("{q}.lora.a"));
+    let b = values(&trained, &format!("{q}.lora.b"));
+    assert!(b.iter().any(|v| *v != 0.0), "the adapter did not train");
+
+    let merged_path = dir.join("merged.safetensors");
+    let out = vlia_in(
+        &dir,
+        &[
+            "export",
+            "--checkpoint",
+            trained_path.to_str().unwrap(),
+            "--out",
+            merged_path.to_str().unwrap(),
+            "--merge-lora",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let merged = SafetensorsCheckpoint::open_file(&merged_path).unwrap();
+    assert!(merged.names().all(|n| !n.contains(".lora.")));
+    // W + alpha / rank * A B, with A [in, rank] and B [rank, out].
+    let got = values(&merged, q);
+    let mut worst = 0.0f32;
+    for i in 0..d_in {
+        for o in 0..d_out {
+            let delta: f32 = (0..2).map(|r| a[i * 2 + r] * b[r * d_out + o]).sum();
+            worst = worst.max((got[i * d_out + o] - (base[i * d_out + o] + 2.0 * delta)).abs());
+        }
+    }
+    assert!(worst < 1e-5, "merged weight off by {worst}");
+    // The merged checkpoint evaluates with the config written beside it.
+    let merged_config = dir.join("merged.toml");
+    assert!(
+        !std::fs::read_to_string(&merged_config)
+            .unwrap()
+            .contains("[train.lora]")
+    );
+    let out = eval_in(&dir, merged_config.to_str().unwrap(), &merged_path);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    // A checkpoint without adapters has nothing to merge.
+    let out = vlia_in(
+        &dir,
+        &[
+            "export",
+            "--checkpoint",
+            merged_path.to_str().unwrap(),
+            "--out",
+            dir.join("again.safetensors").to_str().unwrap(),
+            "--merge-lora",
+        ],
+    );
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("no adapters to merge"),
+        "{}",
+        text(&out.stderr)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -113,6 +113,53 @@ impl TextTokenizer for HfTokenizer {
     }
 }
 
+/// PaliGemma's prompt on a Hugging Face `tokenizer.json` of its kind: `<bos>`, the
+/// prompt, then `"\n"`, tokenized as one string without further special tokens, exactly
+/// as transformers' `PaliGemmaProcessor` builds the text after the image tokens. (The
+/// image tokens themselves are not ids here: VLIA puts image embeddings in their place,
+/// and the whole prefix attends bidirectionally.)
+#[derive(Debug)]
+pub struct PaliGemmaTokenizer {
+    inner: HfTokenizer,
+    bos: String,
+}
+
+impl PaliGemmaTokenizer {
+    pub const BOS: &str = "<bos>";
+
+    /// Loads `path`, which must have a `<bos>` token.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let inner = HfTokenizer::from_file(path)?;
+        if inner.inner.token_to_id(Self::BOS).is_none() {
+            return Err(BackboneError::BadFile {
+                path: path.to_path_buf(),
+                message: format!(
+                    "this tokenizer has no `{}` token, which PaliGemma prompts start with",
+                    Self::BOS
+                ),
+            });
+        }
+        Ok(PaliGemmaTokenizer {
+            inner,
+            bos: Self::BOS.to_string(),
+        })
+    }
+}
+
+impl TextTokenizer for PaliGemmaTokenizer {
+    fn encode(&self, text: &str) -> Result<Vec<u32>> {
+        self.inner.encode(&format!("{}{text}\n", self.bos))
+    }
+
+    fn vocab_size(&self) -> usize {
+        self.inner.vocab_size()
+    }
+
+    fn pad_id(&self) -> u32 {
+        self.inner.pad_id()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -144,34 +191,69 @@ mod tests {
 mod hf_tests {
     use super::*;
 
+    /// A fixture folder's `expected.json`: the vocabulary size and, per probe, the text
+    /// (under `text_key`) with the ids the Python libraries gave.
+    fn expected(folder: &str, text_key: &str) -> (u64, Vec<(String, Vec<u32>)>) {
+        let text = std::fs::read_to_string(fixture(folder, "expected.json")).unwrap();
+        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let probes = json["probes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|probe| {
+                let ids = probe["ids"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_u64().unwrap() as u32)
+                    .collect();
+                (probe[text_key].as_str().unwrap().to_string(), ids)
+            })
+            .collect();
+        (json["vocab_size"].as_u64().unwrap(), probes)
+    }
+
+    fn fixture(folder: &str, file: &str) -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fixtures")
+            .join(folder)
+            .join(file)
+    }
+
     #[test]
     fn hf_tokenizer_matches_the_python_library() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/tokenizer");
-        let t = HfTokenizer::from_file(&dir.join("tokenizer.json")).unwrap();
-        let expected: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap())
-                .unwrap();
-        assert_eq!(
-            t.vocab_size() as u64,
-            expected["vocab_size"].as_u64().unwrap()
-        );
+        let t = HfTokenizer::from_file(&fixture("tokenizer", "tokenizer.json")).unwrap();
+        let (vocab_size, probes) = expected("tokenizer", "text");
+        assert_eq!(t.vocab_size() as u64, vocab_size);
         assert_eq!(t.pad_id(), 0);
-        for probe in expected["probes"].as_array().unwrap() {
-            let ids: Vec<u32> = probe["ids"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_u64().unwrap() as u32)
-                .collect();
-            assert_eq!(
-                t.encode(probe["text"].as_str().unwrap()).unwrap(),
-                ids,
-                "{probe}"
-            );
+        for (text, ids) in probes {
+            assert_eq!(t.encode(&text).unwrap(), ids, "{text}");
         }
-        let err = HfTokenizer::from_file(&dir.join("expected.json"))
+        let err = HfTokenizer::from_file(&fixture("tokenizer", "expected.json"))
             .unwrap_err()
             .to_string();
         assert!(err.contains("not a tokenizer.json"), "{err}");
+    }
+
+    #[test]
+    fn paligemma_prompts_match_the_transformers_processor() {
+        // fixtures/make_gemma_tokenizer.py: a Gemma-type tokenizer.json made locally and
+        // the ids transformers' PaliGemmaProcessor gives after the image tokens.
+        let t =
+            PaliGemmaTokenizer::from_file(&fixture("gemma_tokenizer", "tokenizer.json")).unwrap();
+        let (vocab_size, probes) = expected("gemma_tokenizer", "prompt");
+        assert_eq!(t.vocab_size() as u64, vocab_size);
+        assert_eq!(t.pad_id(), 0);
+        assert!(probes.len() >= 8);
+        let bos = t.inner.inner.token_to_id(PaliGemmaTokenizer::BOS).unwrap();
+        for (prompt, ids) in probes {
+            assert_eq!(ids[0], bos, "{prompt}");
+            assert_eq!(t.encode(&prompt).unwrap(), ids, "{prompt}");
+        }
+        // The BPE fixture of the test above has no <bos>.
+        let err = PaliGemmaTokenizer::from_file(&fixture("tokenizer", "tokenizer.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("no `<bos>` token"), "{err}");
     }
 }

@@ -167,6 +167,11 @@ pub struct ModelConfig {
     /// `IntentionHead::soft_targets`.
     #[serde(default)]
     pub intention_label_sigma_px: f64,
+    /// A Hugging Face `tokenizer.json` of PaliGemma's kind (absent = the embedded world's
+    /// word vocabulary). Prompts are built as PaliGemma's processor does: `<bos>`, the
+    /// instruction, `"\n"`.
+    #[serde(default)]
+    pub tokenizer: Option<PathBuf>,
 }
 
 /// The starting point of the intention tokens' embedding table.
@@ -181,6 +186,10 @@ pub enum IntentionEmbedding {
     /// neighbouring embeddings, so an intention at a position no demonstration had still
     /// means a place (as PaliGemma's pre-trained `<loc>` tokens do).
     Fourier,
+    /// The embedding rows of the vocabulary's last ids, in reverse order (class 0 takes
+    /// the last id), as the GazeVLA authors reuse PaliGemma's last 224 ids for gaze bins.
+    /// Meaningful only for a VLM loaded with `train.init_vlm_from`, which it requires.
+    VocabularyTail,
 }
 
 /// How the predicted intention is read out.
@@ -213,6 +222,9 @@ pub struct ModelSize {
     pub decoder_mlp: Option<usize>,
     pub expert_width: Option<usize>,
     pub expert_mlp: Option<usize>,
+    /// Rows of the decoder's embedding table (absent = the tokenizer's vocabulary size;
+    /// published checkpoints pad it, e.g. PaliGemma's 257,152 tokens to 257,216 rows).
+    pub vocab_size: Option<usize>,
 }
 
 impl Default for ModelConfig {
@@ -231,6 +243,7 @@ impl Default for ModelConfig {
             intention_embedding: IntentionEmbedding::default(),
             size: ModelSize::default(),
             intention_label_sigma_px: 0.0,
+            tokenizer: None,
         }
     }
 }
@@ -360,6 +373,12 @@ pub struct TrainConfig {
     /// optimiser and step start fresh.
     #[serde(default)]
     pub init_from: Option<PathBuf>,
+    /// Start the VLM (vision tower, projector, decoder) from a Hugging Face PaliGemma
+    /// folder: `config.json` with `model.safetensors` or with
+    /// `model.safetensors.index.json` and its shards, f32/f16/bf16. The action expert and
+    /// the intention head start fresh. The model's sizes must be the checkpoint's.
+    #[serde(default)]
+    pub init_vlm_from: Option<PathBuf>,
     /// `model.lambda_intent` for the pre-training phase (absent = the same as
     /// post-training). Pre-training is where gaze labels are plentiful.
     #[serde(default)]
@@ -369,6 +388,65 @@ pub struct TrainConfig {
     /// Off (openpi's way) they train the model to hold the final pose.
     #[serde(default)]
     pub mask_padded_actions: bool,
+    /// Low-rank adapters instead of full fine-tuning (absent = every weight trains).
+    #[serde(default)]
+    pub lora: Option<LoraConfig>,
+}
+
+/// `[train.lora]`: LoRA adapters (Burn's `Lora`: `W + alpha / rank * A B`, B starting at 0)
+/// on the projections named in `targets`. Every other weight is frozen, except the parts
+/// listed in `fully_trained`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoraConfig {
+    pub rank: usize,
+    /// The adapters' scale is `alpha / rank` (absent = `rank`, a scale of 1).
+    #[serde(default)]
+    pub alpha: Option<f64>,
+    pub targets: Vec<LoraTarget>,
+    #[serde(default)]
+    pub fully_trained: Vec<TrainedPart>,
+    /// Dropout on the adapters' input. Burn adds the adapter to the weight itself, where
+    /// input dropout cannot act, so only 0 is accepted.
+    #[serde(default)]
+    pub dropout: f64,
+}
+
+/// Projections LoRA can adapt: the query, key, value and output projections of a
+/// tower's attention, or its MLP's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoraTarget {
+    VisionAttention,
+    VisionMlp,
+    DecoderAttention,
+    DecoderMlp,
+    ExpertAttention,
+    ExpertMlp,
+}
+
+impl LoraTarget {
+    /// The tower the projections belong to.
+    pub fn part(self) -> TrainedPart {
+        match self {
+            LoraTarget::VisionAttention | LoraTarget::VisionMlp => TrainedPart::Vision,
+            LoraTarget::DecoderAttention | LoraTarget::DecoderMlp => TrainedPart::Decoder,
+            LoraTarget::ExpertAttention | LoraTarget::ExpertMlp => TrainedPart::Expert,
+        }
+    }
+}
+
+/// Parts of the model that can be trained in full beside the adapters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrainedPart {
+    Vision,
+    Projector,
+    Decoder,
+    /// The intention start embedding, the intention token embedding and its classifier.
+    Intention,
+    /// The action expert with its state, action, time and embodiment projections.
+    Expert,
 }
 
 impl Default for TrainConfig {
@@ -376,6 +454,7 @@ impl Default for TrainConfig {
         TrainConfig {
             pretrain_lambda_intent: None,
             mask_padded_actions: false,
+            lora: None,
             grounding_steps: 0,
             grounding_batch_size: None,
             grounding_min_learning_rate: None,
@@ -392,6 +471,7 @@ impl Default for TrainConfig {
             checkpoint_every: default_checkpoint_every(),
             keep_every: None,
             init_from: None,
+            init_vlm_from: None,
         }
     }
 }
@@ -654,6 +734,18 @@ impl Validate for ExperimentConfig {
         self.eval.check(&mut problems);
         self.world.check(&self.model, &self.eval, &mut problems);
         self.check_sources(&mut problems);
+        let mut c = Checker {
+            prefix: "model",
+            problems: &mut problems,
+        };
+        c.check(
+            self.model.intention_embedding != IntentionEmbedding::VocabularyTail
+                || self.train.init_vlm_from.is_some(),
+            "intention_embedding",
+            || {
+                "vocabulary_tail copies rows of a pre-trained vocabulary: set train.init_vlm_from to a PaliGemma folder, or use random or fourier".into()
+            },
+        );
         problems
     }
 }
@@ -960,6 +1052,42 @@ impl TrainConfig {
                     )
                 },
             );
+        }
+        c.check(
+            self.init_from.is_none() || self.init_vlm_from.is_none(),
+            "init_vlm_from",
+            || {
+                "set train.init_from (a VLIA checkpoint, every weight) or train.init_vlm_from (a Hugging Face PaliGemma folder, the VLM), not both".into()
+            },
+        );
+        if let Some(lora) = &self.lora {
+            c.at_least("lora.rank", lora.rank, 1);
+            if let Some(alpha) = lora.alpha {
+                c.check(alpha.is_finite() && alpha > 0.0, "lora.alpha", || {
+                    format!("must be a positive number, got {alpha}")
+                });
+            }
+            c.check(!lora.targets.is_empty(), "lora.targets", || {
+                "name at least one of vision_attention, vision_mlp, decoder_attention, decoder_mlp, expert_attention, expert_mlp".into()
+            });
+            c.check(lora.dropout == 0.0, "lora.dropout", || {
+                format!(
+                    "Burn's LoRA adds its low-rank product to the weight itself, where dropout on the input cannot act: only 0 is supported, got {}",
+                    lora.dropout
+                )
+            });
+            if let Some(both) = lora
+                .targets
+                .iter()
+                .find(|t| lora.fully_trained.contains(&t.part()))
+            {
+                c.check(false, "lora.fully_trained", || {
+                    format!(
+                        "{} is adapted with LoRA, but its whole tower is listed as fully trained: choose one",
+                        serde_json::to_string(both).unwrap_or_default()
+                    )
+                });
+            }
         }
         c.at_least("checkpoint_every", self.checkpoint_every, 1);
         if let Some(keep) = self.keep_every {

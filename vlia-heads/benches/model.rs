@@ -4,7 +4,8 @@
 //! and `small` presets.
 //!
 //! `cargo bench -p vlia-heads --bench model` (add `-- tiny`, `-- tiny64`, `-- base` or `-- small` to
-//! run one preset).
+//! run one preset). `-- paligemma-3b-224` times inference alone at real size (SigLIP
+//! So400m + Gemma-2B with a 300M expert, random weights, ~13 GB).
 //!
 //! `-- --reference torch_1t.json` (repeatable) reads the figures of the PyTorch reference
 //! (`benches/reference/model_reference.py --json`) and prints each Rust figure's ratio to
@@ -27,6 +28,11 @@ const HORIZON: usize = 16;
 const TEXT: usize = 16;
 const INTENTION_TOKENS: usize = 2;
 const BINS: usize = 32;
+/// The presets a plain run times.
+const PRESETS: [&str; 4] = ["tiny", "tiny64", "base", "small"];
+/// PaliGemma-3B-224 with pi0's 300M expert, random weights: inference only, and only when
+/// named (a training step with AdamW would need ~50 GB).
+const REAL_SIZE: &str = "paligemma-3b-224";
 
 fn config(preset: &str) -> VliaConfig {
     let (vlm, expert) = match preset {
@@ -43,6 +49,10 @@ fn config(preset: &str) -> VliaConfig {
         "base" => (
             PaliGemmaConfig::base(64),
             FlowExpertConfig::base(HORIZON, 2),
+        ),
+        REAL_SIZE => (
+            PaliGemmaConfig::paligemma_3b_224(),
+            FlowExpertConfig::gemma_300m(HORIZON, 2),
         ),
         _ => (
             PaliGemmaConfig::small(64),
@@ -146,11 +156,45 @@ fn values_of(args: &[String], name: &str) -> Vec<String> {
         .collect()
 }
 
+/// Median training-step times at batch 8 and 32, printed and compared.
+fn time_training(
+    preset: &str,
+    cfg: &VliaConfig,
+    image: usize,
+    references: &[Reference],
+) -> serde_json::Map<String, serde_json::Value> {
+    let device = Device::flex().autodiff();
+    let mut model: Vlia = cfg.init(&device).expect("compatible preset");
+    let mut optim = AdamWConfig::new().with_weight_decay(0.0).init();
+    let mut train_ms = serde_json::Map::new();
+    for b in [8usize, 32] {
+        let (inputs, targets) = batch(b, image, &device);
+        let mut rng = StdRng::seed_from_u64(1);
+        let reps = if preset == "small" { 3 } else { 10 };
+        let mut times = Vec::new();
+        for i in 0..=reps {
+            let start = Instant::now();
+            let loss = model.loss(&inputs, &targets, &settings(), &mut rng);
+            let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+            model = optim.step(1e-4, model, grads);
+            let _ = device.sync();
+            if i > 0 {
+                times.push(ms(start.elapsed())); // the first step warms up
+            }
+        }
+        let step = median(times);
+        println!("{preset:>5} train step, batch {b:>2}: {step:>9.1} ms");
+        compare(references, &[preset, "train_ms", &b.to_string()], step);
+        train_ms.insert(b.to_string(), step.into());
+    }
+    train_ms
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let only = args
         .iter()
-        .find(|a| ["tiny", "tiny64", "base", "small"].contains(&a.as_str()))
+        .find(|a| PRESETS.contains(&a.as_str()) || a.as_str() == REAL_SIZE)
         .cloned();
     let references: Vec<Reference> = match values_of(&args, "--reference")
         .iter()
@@ -166,43 +210,32 @@ fn main() {
     let json_out = values_of(&args, "--json").pop();
     let mut results = serde_json::Map::new();
     println!("VLIA model benchmark, Burn flex CPU backend, median of timed repetitions");
-    for preset in ["tiny", "tiny64", "base", "small"] {
-        if only.as_deref().is_some_and(|o| o != preset) {
-            continue;
-        }
+    let presets = match only.as_deref() {
+        Some(one) => vec![one],
+        None => PRESETS.to_vec(),
+    };
+    for preset in presets {
         let cfg = config(preset);
         let image = cfg.vlm.vision.image_size;
-        let device = Device::flex().autodiff();
-        let mut model: Vlia = cfg.init(&device).expect("compatible preset");
-        let mut optim = AdamWConfig::new().with_weight_decay(0.0).init();
-        let mut train_ms = serde_json::Map::new();
-        for b in [8usize, 32] {
-            let (inputs, targets) = batch(b, image, &device);
-            let mut rng = StdRng::seed_from_u64(1);
-            let reps = if preset == "small" { 3 } else { 10 };
-            let mut times = Vec::new();
-            for i in 0..=reps {
-                let start = Instant::now();
-                let loss = model.loss(&inputs, &targets, &settings(), &mut rng);
-                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-                model = optim.step(1e-4, model, grads);
-                let _ = device.sync();
-                if i > 0 {
-                    times.push(ms(start.elapsed())); // the first step warms up
-                }
-            }
-            let step = median(times);
-            println!("{preset:>5} train step, batch {b:>2}: {step:>9.1} ms");
-            compare(&references, &[preset, "train_ms", &b.to_string()], step);
-            train_ms.insert(b.to_string(), step.into());
-        }
-        let inference = model.valid();
+        let mut entry = serde_json::Map::new();
+        let inference: Vlia = if preset == REAL_SIZE {
+            let model = cfg.init(&Device::flex()).expect("compatible preset");
+            // Burn draws the weights lazily, in the warm-up call below.
+            println!("{preset}: {} parameters", model.num_params());
+            model
+        } else {
+            let train_ms = time_training(preset, &cfg, image, &references);
+            entry.insert("train_ms".into(), train_ms.into());
+            cfg.init(&Device::flex()).expect("compatible preset")
+        };
         let device = Device::flex();
         let (inputs, _) = batch(1, image, &device);
         let mut rng = StdRng::seed_from_u64(2);
         let (mut total, mut prefix, mut intention, mut expert) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        for i in 0..=10 {
+        // The first call warms up; the real size's calls take seconds each.
+        let reps = if preset == REAL_SIZE { 2 } else { 10 };
+        for i in 0..=reps {
             let noise = normal_tensor(&mut rng, [1, HORIZON, 48], &device);
             let start = Instant::now();
             let out = inference.infer(
@@ -236,10 +269,8 @@ fn main() {
             .iter()
             .map(|(k, v)| (k.to_string(), (*v).into()))
             .collect();
-        results.insert(
-            preset.to_string(),
-            serde_json::json!({ "train_ms": train_ms, "inference_ms": inference }),
-        );
+        entry.insert("inference_ms".into(), inference.into());
+        results.insert(preset.to_string(), entry.into());
     }
     if let Some(path) = json_out {
         let out = serde_json::json!({ "backend": "burn flex", "threads": 1, "results": results });

@@ -37,6 +37,15 @@ pub fn vlia_config(
         }
     };
     apply_size(&config.size, &mut vlm, &mut expert)?;
+    if let Some(rows) = config.size.vocab_size {
+        vlm.decoder.vocab_size = rows;
+    }
+    if vlm.decoder.vocab_size < vocab_size {
+        return Err(HeadsError::Invalid(format!(
+            "the decoder's embedding has {} rows, fewer than the tokenizer's {vocab_size} ids: raise model.size.vocab_size or use another tokenizer",
+            vlm.decoder.vocab_size
+        )));
+    }
     if config.preset == ModelPreset::PaliGemma3b224 {
         if image_size != vlm.vision.image_size {
             return Err(HeadsError::Invalid(format!(

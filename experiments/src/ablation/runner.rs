@@ -90,7 +90,7 @@ fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Re
                 "  reusing the finished run in {}",
                 job.dir.display()
             ));
-            let loaded = checkpoint::load(path, setup.init_model(&options.device)?)?;
+            let loaded = checkpoint::load_for(path, &setup, &options.device)?;
             return Ok(Trained {
                 model: pick(loaded.model, loaded.ema),
                 stats: loaded.meta.stats,

@@ -7,6 +7,7 @@ pub mod dataset;
 pub mod embodiments;
 pub mod eval;
 pub mod eval_scripted;
+pub mod export;
 pub mod gen_data;
 pub mod hf_logits;
 pub mod serve;

@@ -105,7 +105,7 @@ pub fn load_for_eval(
             ),
         ));
     }
-    let loaded = checkpoint::load(path, setup.init_model(device)?)?;
+    let loaded = checkpoint::load_for(path, setup, device)?;
     let model = eval_weights(setup.config.eval.use_ema, loaded.model, loaded.ema);
     Ok((model, loaded.meta.stats))
 }

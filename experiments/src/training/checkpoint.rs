@@ -21,6 +21,7 @@ use vlia_core::normalization::DatasetStats;
 use vlia_heads::vlia::Vlia;
 
 use crate::error::{ExperimentError, Result};
+use crate::run_setup::RunSetup;
 use crate::training::Phase;
 
 /// Tag of the format, checked on load.
@@ -410,6 +411,22 @@ pub fn load(path: &Path, fresh: Vlia) -> Result<Checkpoint> {
         ema,
         optimizer,
     })
+}
+
+/// Loads `path` into a model `setup` builds, with the LoRA adapters the checkpoint was
+/// trained with (its own `train.lora`, whatever the config at hand says).
+pub fn load_for(
+    path: &Path,
+    setup: &RunSetup,
+    device: &burn::prelude::Device,
+) -> Result<Checkpoint> {
+    let meta = read_meta(path)?;
+    let fresh = setup.init_model(device)?;
+    let fresh = match &meta.config.train.lora {
+        Some(lora) => crate::training::lora::apply(fresh, lora),
+        None => fresh,
+    };
+    load(path, fresh)
 }
 
 /// The checkpoint file of step `step` in `dir`.

@@ -5,6 +5,7 @@ pub mod checkpoint;
 pub mod data_parallel;
 pub mod ema;
 pub mod human_frames;
+pub mod lora;
 pub mod metrics_log;
 pub mod phase;
 pub mod prefetch;

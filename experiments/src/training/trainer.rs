@@ -9,7 +9,7 @@ use std::time::Instant;
 use burn::module::Module;
 use burn::optim::{AdamWConfig, ModuleOptimizer};
 use burn::prelude::*;
-use vlia_core::config::ExperimentConfig;
+use vlia_core::config::{ExperimentConfig, LoraConfig};
 use vlia_core::grad_clip::clip_global_norm;
 use vlia_core::lr_schedule::warmup_cosine;
 use vlia_core::normalization::DatasetStats;
@@ -71,7 +71,12 @@ pub fn training_part(config: &ExperimentConfig) -> ExperimentConfig {
 }
 
 /// Freezes or unfreezes the vision tower, the language model and the intention head.
-fn set_backbone_frozen(mut model: Vlia, frozen: bool) -> Vlia {
+/// With LoRA, thawing gives back exactly what LoRA trains (adapters and the parts
+/// trained in full), never the adapted weights themselves.
+fn set_backbone_frozen(mut model: Vlia, frozen: bool, lora: Option<&LoraConfig>) -> Vlia {
+    if let (false, Some(lora)) = (frozen, lora) {
+        return model.unfreeze_group(crate::training::lora::trainable(lora));
+    }
     if frozen {
         model.vlm = model.vlm.freeze();
         model.intention_start = model.intention_start.freeze();
@@ -137,7 +142,7 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
                     ),
                 ));
             }
-            let loaded = checkpoint::load(&path, fresh)?;
+            let loaded = checkpoint::load(&path, setup.with_lora(fresh))?;
             Ok(Start {
                 model: loaded.model,
                 ema: loaded.ema.map(|e| e.valid()),
@@ -147,10 +152,13 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
             })
         }
         (None, false) => {
-            let model = match &config.train.init_from {
-                Some(init) => checkpoint::load(init, fresh)?.model,
-                None => fresh,
+            let model = match (&config.train.init_from, &config.train.init_vlm_from) {
+                (Some(init), _) => checkpoint::load(init, fresh)?.model,
+                (None, Some(dir)) => setup.load_vlm(fresh, dir, &device)?,
+                (None, None) => fresh,
             };
+            // Adapters go on after the starting weights are in: loading replaces parameters.
+            let model = setup.with_lora(model);
             Ok(Start {
                 ema: config.train.ema_decay.map(|_| model.valid()),
                 model,
@@ -216,6 +224,13 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     options
         .progress
         .say(&data.intention_share_summary(config.data.intention_share));
+    if train.lora.is_some() {
+        let (trained, total) = crate::training::lora::trained_parameters(&start.model);
+        options.progress.say(&format!(
+            "LoRA: {trained} of the model's {total} parameter values train ({:.1}%)",
+            100.0 * trained as f64 / total.max(1) as f64
+        ));
+    }
     if train.grounding_steps > 0 {
         options
             .progress
@@ -251,7 +266,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
             ..first_action_step(train) + train.frozen_backbone_steps)
             .contains(&step);
         if want_frozen != frozen {
-            model = set_backbone_frozen(model, want_frozen);
+            model = set_backbone_frozen(model, want_frozen, train.lora.as_ref());
             frozen = want_frozen;
         }
         let step_started = Instant::now();

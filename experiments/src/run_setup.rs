@@ -132,6 +132,31 @@ impl RunSetup {
             device,
         )
         .map_err(|e| ExperimentError::Invalid(format!("train.init_vlm_from: {e}")))?;
+        self.intention_from_vocabulary(model)
+    }
+
+    /// `model` started from the LeRobot pi0 checkpoint at `path` (`train.init_pi0_from`;
+    /// see `vlia_heads::pi0_import` for what maps where), as [`RunSetup::load_vlm`].
+    pub fn load_pi0(
+        &self,
+        model: Vlia,
+        path: &Path,
+        device: &Device,
+        progress: &ProgressOutput,
+    ) -> Result<Vlia> {
+        let (model, skipped) = vlia_heads::pi0_import::load_pi0_into(model, path, device)
+            .map_err(|e| ExperimentError::Invalid(format!("train.init_pi0_from: {e}")))?;
+        progress.say(&format!(
+            "pi0: VLM, expert blocks and time MLP loaded from {}; left out (VLIA's own, fresh): {}",
+            path.display(),
+            skipped.join(", ")
+        ));
+        self.intention_from_vocabulary(model)
+    }
+
+    /// `model.intention_embedding = "vocabulary_tail"`: the intention embedding starts
+    /// as the loaded vocabulary's last rows, in reverse order.
+    fn intention_from_vocabulary(&self, mut model: Vlia) -> Result<Vlia> {
         let classes = self.builder.head.num_classes();
         if self.config.model.intention_embedding == IntentionEmbedding::VocabularyTail
             && classes > 0

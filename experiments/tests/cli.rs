@@ -3,6 +3,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use vlia_backbones::hf_import::canonical_key;
+use vlia_backbones::safetensors_checkpoint::SafetensorsCheckpoint;
+
 fn vlia(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_vlia"))
         .args(args)
@@ -282,6 +285,39 @@ fn a_paligemma_folder_of_other_sizes_is_refused_before_training() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The f32 values of tensor `name` of a safetensors file.
+fn tensor_values(file: &SafetensorsCheckpoint, name: &str) -> Vec<f32> {
+    file.read_f32(name)
+        .unwrap_or_else(|| panic!("no tensor `{name}` in {}", file.path().display()))
+        .unwrap()
+        .try_to_vec::<f32>()
+        .unwrap()
+}
+
+/// The values of the tensor a Hugging Face folder stores under the canonical name
+/// `canonical`, whichever key layout it uses.
+fn paligemma_values(folder: &SafetensorsCheckpoint, canonical: &str) -> Vec<f32> {
+    let name = folder
+        .names()
+        .find(|n| canonical_key(n) == canonical)
+        .unwrap_or_else(|| panic!("the folder has no `{canonical}`"));
+    tensor_values(folder, name)
+}
+
+/// Checks, bit for bit, that the Linear weight `name` of a VLIA checkpoint (Burn's
+/// `[in, out]`) is `torch_weight` (PyTorch's `[out, in]`).
+fn assert_same_linear(trained: &SafetensorsCheckpoint, name: &str, torch_weight: &[f32]) {
+    let ours = tensor_values(trained, name);
+    let shape = trained.shape(name).unwrap().to_vec();
+    let (d_in, d_out) = (shape[0], shape[1]);
+    assert_eq!(ours.len(), torch_weight.len(), "{name}");
+    for i in 0..d_in {
+        for o in 0..d_out {
+            assert_eq!(ours[i * d_out + o], torch_weight[o * d_in + i], "{name}");
+        }
+    }
+}
+
 #[test]
 fn training_starts_from_a_paligemma_folder_with_its_tokenizer() {
     // A random PaliGemma of the `tiny` preset's sizes, in bf16 shards as transformers
@@ -289,8 +325,6 @@ fn training_starts_from_a_paligemma_folder_with_its_tokenizer() {
     // (vlia-backbones/fixtures/make_vlia_tiny_paligemma.py). The backbone stays frozen
     // for every step, so the checkpoint must hold the folder's weights exactly, and the
     // intention embedding the vocabulary's last rows in reverse order.
-    use vlia_backbones::hf_import::canonical_key;
-    use vlia_backbones::safetensors_checkpoint::SafetensorsCheckpoint;
     let fixtures = workspace_root().join("vlia-backbones/fixtures");
     let hf_dir = fixtures.join("vlia_tiny_paligemma");
     let tokenizer = fixtures.join("gemma_tokenizer/tokenizer.json");
@@ -330,40 +364,30 @@ robot_demos = 3
     )
     .unwrap();
     let hf = SafetensorsCheckpoint::open_dir(&hf_dir).unwrap();
-    let values = |c: &SafetensorsCheckpoint, name: &str| -> (Vec<f32>, Vec<usize>) {
-        let data = c
-            .read_f32(name)
-            .unwrap_or_else(|| panic!("no tensor `{name}`"))
-            .unwrap();
-        (data.try_to_vec::<f32>().unwrap(), data.shape().to_vec())
-    };
-    let hf_values = |canonical: &str| {
-        let name = hf
-            .names()
-            .find(|n| canonical_key(n) == canonical)
-            .unwrap_or_else(|| panic!("the folder has no `{canonical}`"));
-        values(&hf, name)
-    };
-    let (embed, embed_shape) = hf_values("language_model.embed_tokens.weight");
+    let embed = paligemma_values(&hf, "language_model.embed_tokens.weight");
     assert_eq!(
-        values(&trained, "model.vlm.decoder.embed_tokens.weight"),
-        (embed.clone(), embed_shape.clone())
+        tensor_values(&trained, "model.vlm.decoder.embed_tokens.weight"),
+        embed
     );
     assert_eq!(
-        values(&trained, "model.vlm.vision.position_embedding"),
-        hf_values("vision_tower.embeddings.position_embedding.weight")
+        tensor_values(&trained, "model.vlm.vision.position_embedding"),
+        paligemma_values(&hf, "vision_tower.embeddings.position_embedding.weight")
     );
-    // PyTorch stores a Linear [out, in], Burn [in, out].
-    let (up, up_shape) = hf_values("language_model.layers.1.mlp.up_proj.weight");
-    let (ours, ours_shape) = values(&trained, "model.vlm.decoder.layers.1.mlp.up_proj.weight");
-    assert_eq!(ours_shape, [up_shape[1], up_shape[0]]);
-    for i in 0..up_shape[1] {
-        for o in 0..up_shape[0] {
-            assert_eq!(ours[i * up_shape[0] + o], up[o * up_shape[1] + i]);
-        }
-    }
+    assert_same_linear(
+        &trained,
+        "model.vlm.decoder.layers.1.mlp.up_proj.weight",
+        &paligemma_values(&hf, "language_model.layers.1.mlp.up_proj.weight"),
+    );
+    let embed_shape = trained
+        .shape("model.vlm.decoder.embed_tokens.weight")
+        .unwrap()
+        .to_vec();
     let (rows, width) = (embed_shape[0], embed_shape[1]);
-    let (intention, shape) = values(&trained, "model.intention_embed.weight");
+    let intention = tensor_values(&trained, "model.intention_embed.weight");
+    let shape = trained
+        .shape("model.intention_embed.weight")
+        .unwrap()
+        .to_vec();
     assert_eq!(shape[1], width);
     for class in 0..shape[0] {
         let row = rows - 1 - class;
@@ -378,8 +402,6 @@ robot_demos = 3
 
 #[test]
 fn lora_trains_the_adapters_alone_and_export_merges_them() {
-    use vlia_backbones::hf_import::canonical_key;
-    use vlia_backbones::safetensors_checkpoint::SafetensorsCheckpoint;
     let fixtures = workspace_root().join("vlia-backbones/fixtures");
     let hf_dir = fixtures.join("vlia_tiny_paligemma");
     let tokenizer = fixtures.join("gemma_tokenizer/tokenizer.json");
@@ -427,35 +449,22 @@ robot_demos = 3
     let trained_path = dir.join("runs/lora/checkpoints/step_0000004.safetensors");
     let trained = SafetensorsCheckpoint::open_file(&trained_path).unwrap();
     let hf = SafetensorsCheckpoint::open_dir(&hf_dir).unwrap();
-    let values = |c: &SafetensorsCheckpoint, name: &str| -> Vec<f32> {
-        c.read_f32(name)
-            .unwrap_or_else(|| panic!("no tensor `{name}`"))
-            .unwrap()
-            .try_to_vec::<f32>()
-            .unwrap()
-    };
-    let hf_values = |canonical: &str| {
-        let name = hf.names().find(|n| canonical_key(n) == canonical).unwrap();
-        values(&hf, name)
-    };
     // The adapted weight and an untouched tower stay the folder's, bit for bit.
     let q = "model.vlm.decoder.layers.0.attention.q_proj.weight";
-    let hf_q = hf_values("language_model.layers.0.self_attn.q_proj.weight");
-    // Burn stores a Linear [in, out], PyTorch [out, in].
+    assert_same_linear(
+        &trained,
+        q,
+        &paligemma_values(&hf, "language_model.layers.0.self_attn.q_proj.weight"),
+    );
+    let base = tensor_values(&trained, q);
     let shape = trained.shape(q).unwrap().to_vec();
     let (d_in, d_out) = (shape[0], shape[1]);
-    let base = values(&trained, q);
-    for i in 0..d_in {
-        for o in 0..d_out {
-            assert_eq!(base[i * d_out + o], hf_q[o * d_in + i], "{q} moved");
-        }
-    }
     assert_eq!(
-        values(&trained, "model.vlm.vision.position_embedding"),
-        hf_values("vision_tower.embeddings.position_embedding.weight")
+        tensor_values(&trained, "model.vlm.vision.position_embedding"),
+        paligemma_values(&hf, "vision_tower.embeddings.position_embedding.weight")
     );
-    let a = values(&trained, &format!("{q}.lora.a"));
-    let b = values(&trained, &format!("{q}.lora.b"));
+    let a = tensor_values(&trained, &format!("{q}.lora.a"));
+    let b = tensor_values(&trained, &format!("{q}.lora.b"));
     assert!(b.iter().any(|v| *v != 0.0), "the adapter did not train");
 
     let merged_path = dir.join("merged.safetensors");
@@ -474,7 +483,7 @@ robot_demos = 3
     let merged = SafetensorsCheckpoint::open_file(&merged_path).unwrap();
     assert!(merged.names().all(|n| !n.contains(".lora.")));
     // W + alpha / rank * A B, with A [in, rank] and B [rank, out].
-    let got = values(&merged, q);
+    let got = tensor_values(&merged, q);
     let mut worst = 0.0f32;
     for i in 0..d_in {
         for o in 0..d_out {
@@ -509,6 +518,75 @@ robot_demos = 3
         text(&out.stderr).contains("no adapters to merge"),
         "{}",
         text(&out.stderr)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn training_starts_from_a_lerobot_pi0_checkpoint() {
+    // vlia-backbones/fixtures/make_tiny_pi0.py: LeRobot's pi0 layout at the `tiny` sizes.
+    // LoRA with nothing but the intention head trained in full keeps every imported
+    // weight frozen, so the checkpoint must hold pi0's expert exactly.
+    let fixtures = workspace_root().join("vlia-backbones/fixtures");
+    let pi0 = fixtures.join("tiny_pi0");
+    let tokenizer = fixtures.join("gemma_tokenizer/tokenizer.json");
+    let dir = std::env::temp_dir().join(format!("vlia-cli-pi0-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = format!(
+        r#"[run]
+name = "from_pi0"
+
+[model]
+preset = "tiny"
+horizon = 16
+tokenizer = {tokenizer:?}
+
+[train]
+init_pi0_from = {pi0:?}
+steps = 2
+batch_size = 4
+warmup_steps = 1
+checkpoint_every = 2
+
+[train.lora]
+rank = 2
+targets = ["decoder_attention"]
+fully_trained = ["intention"]
+
+[world]
+human_on_task_clips = 4
+human_wild_clips = 4
+robot_demos = 3
+"#
+    );
+    std::fs::write(dir.join("from_pi0.toml"), config).unwrap();
+    let out = vlia_in(&dir, &["train", "--config", "from_pi0.toml"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let said = text(&out.stderr);
+    assert!(
+        said.contains("left out (VLIA's own, fresh): model.action_in_proj.bias"),
+        "{said}"
+    );
+    let trained = SafetensorsCheckpoint::open_file(
+        &dir.join("runs/from_pi0/checkpoints/step_0000002.safetensors"),
+    )
+    .unwrap();
+    let source = SafetensorsCheckpoint::open_dir(&pi0).unwrap();
+    assert_same_linear(
+        &trained,
+        "model.expert.layers.0.mlp.down_proj.weight",
+        &tensor_values(
+            &source,
+            "model.paligemma_with_expert.gemma_expert.model.layers.0.mlp.down_proj.weight",
+        ),
+    );
+    assert_eq!(
+        tensor_values(&trained, "model.vlm.decoder.embed_tokens.weight"),
+        tensor_values(
+            &source,
+            "model.paligemma_with_expert.paligemma.lm_head.weight"
+        )
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -14,7 +14,7 @@ pub enum BackboneError {
     #[error("{path}: {message}")]
     BadFile { path: PathBuf, message: String },
     /// The checkpoint does not fit the architecture its config describes.
-    #[error("{path}: the checkpoint does not match its config.json:{}", format_weight_problems(.missing, .unexpected, .mis_shaped))]
+    #[error("{path}: the checkpoint does not fit the model (built from its config.json, or from the experiment's [model] sizes):{}", format_weight_problems(.missing, .unexpected, .mis_shaped))]
     WeightMismatch {
         path: PathBuf,
         missing: Vec<String>,

@@ -15,9 +15,10 @@ use burn::prelude::*;
 use vlia_core::config_diff::value_differences;
 
 use crate::error::{BackboneError, Result};
-use crate::gemma::Gemma;
+use crate::gemma::{Gemma, GemmaAttention, GemmaMlp};
 use crate::hf_config::{HfPaliGemmaConfig, read_hf_config};
 use crate::paligemma::{PaliGemma, PaliGemmaConfig};
+use crate::rms_norm::GemmaRmsNorm;
 use crate::safetensors_checkpoint::SafetensorsCheckpoint;
 use crate::siglip::Siglip;
 
@@ -34,12 +35,14 @@ pub fn canonical_key(key: &str) -> String {
     }
 }
 
-/// The tensors of a checkpoint by canonical name, handing each out once and recording
-/// every problem.
-struct Weights {
+/// The tensors of a checkpoint under the names a loader asks for, each handed out once,
+/// with every problem recorded and reported together by [`WeightSource::finish`].
+pub struct WeightSource {
     checkpoint: SafetensorsCheckpoint,
-    /// Canonical name -> the name in the checkpoint.
+    /// Loader name -> the name in the checkpoint.
     names: BTreeMap<String, String>,
+    /// Checkpoint names the renaming left out on purpose.
+    skipped: Vec<String>,
     used: BTreeSet<String>,
     missing: Vec<String>,
     mis_shaped: Vec<(String, Vec<usize>, Vec<usize>)>,
@@ -48,20 +51,48 @@ struct Weights {
     device: Device,
 }
 
-impl Weights {
-    fn new(checkpoint: SafetensorsCheckpoint, device: &Device) -> Result<Self> {
+/// The embedding PaliGemma ties its `lm_head` to.
+const EMBED: &str = "language_model.embed_tokens.weight";
+const LM_HEAD: &str = "lm_head.weight";
+
+impl WeightSource {
+    /// The tensors of `checkpoint` under Hugging Face PaliGemma's canonical names.
+    pub fn paligemma(checkpoint: SafetensorsCheckpoint, device: &Device) -> Result<Self> {
+        Self::renamed(checkpoint, device, |key| Some(canonical_key(key)))
+    }
+
+    /// The tensors of `checkpoint` under `rename(key)`; keys it maps to `None` are left
+    /// out on purpose (listed by [`WeightSource::skipped`], not reported as unexpected).
+    pub fn renamed(
+        checkpoint: SafetensorsCheckpoint,
+        device: &Device,
+        rename: impl Fn(&str) -> Option<String>,
+    ) -> Result<Self> {
         let mut names = BTreeMap::new();
+        let mut skipped = Vec::new();
         for key in checkpoint.names() {
-            if let Some(previous) = names.insert(canonical_key(key), key.to_string()) {
+            let Some(name) = rename(key) else {
+                skipped.push(key.to_string());
+                continue;
+            };
+            if let Some(previous) = names.insert(name, key.to_string()) {
                 return Err(BackboneError::BadFile {
                     path: checkpoint.path().to_path_buf(),
                     message: format!("keys `{previous}` and `{key}` name the same weight"),
                 });
             }
         }
-        Ok(Weights {
+        // A tied embedding may be stored under its lm_head alone (safetensors'
+        // save_model keeps one name of shared tensors, as LeRobot's checkpoints show).
+        if !names.contains_key(EMBED)
+            && let Some(head) = names.get(LM_HEAD).cloned()
+        {
+            names.insert(EMBED.to_string(), head);
+        }
+        Ok(WeightSource {
             checkpoint,
             names,
+            skipped,
             used: BTreeSet::new(),
             missing: Vec::new(),
             mis_shaped: Vec::new(),
@@ -70,9 +101,14 @@ impl Weights {
         })
     }
 
+    /// The checkpoint's keys that were left out on purpose.
+    pub fn skipped(&self) -> &[String] {
+        &self.skipped
+    }
+
     /// The tensor `name` with the PyTorch shape `shape`, or `None` (recorded) if absent or
     /// mis-shaped.
-    fn take<const D: usize>(&mut self, name: &str, shape: [usize; D]) -> Option<Tensor<D>> {
+    pub fn take<const D: usize>(&mut self, name: &str, shape: [usize; D]) -> Option<Tensor<D>> {
         let Some(original) = self.names.get(name).cloned() else {
             self.missing.push(name.to_string());
             return None;
@@ -99,7 +135,7 @@ impl Weights {
     /// Sets `param` from `name` (PyTorch shape of the current parameter). The shape is
     /// read without initialising the parameter: a model built for loading never fills
     /// its weights with random values first.
-    fn set<const D: usize>(&mut self, param: &mut Param<Tensor<D>>, name: &str) {
+    pub fn set<const D: usize>(&mut self, param: &mut Param<Tensor<D>>, name: &str) {
         let shape = param.lazy_shape().dims::<D>();
         if let Some(t) = self.take(name, shape) {
             *param = Param::from_tensor(t);
@@ -107,7 +143,7 @@ impl Weights {
     }
 
     /// A Linear's weight (stored `[out, in]` by PyTorch, `[in, out]` by Burn) and bias.
-    fn linear(&mut self, linear: &mut burn::nn::Linear, prefix: &str) {
+    pub fn linear(&mut self, linear: &mut burn::nn::Linear, prefix: &str) {
         let [d_in, d_out] = linear.weight.lazy_shape().dims::<2>();
         if let Some(w) = self.take(&format!("{prefix}.weight"), [d_out, d_in]) {
             linear.weight = Param::from_tensor(w.transpose());
@@ -117,14 +153,15 @@ impl Weights {
         }
     }
 
-    fn layer_norm(&mut self, norm: &mut burn::nn::LayerNorm, prefix: &str) {
+    pub fn layer_norm(&mut self, norm: &mut burn::nn::LayerNorm, prefix: &str) {
         self.set(&mut norm.gamma, &format!("{prefix}.weight"));
         if let Some(beta) = norm.beta.as_mut() {
             self.set(beta, &format!("{prefix}.bias"));
         }
     }
 
-    fn finish(self) -> Result<()> {
+    /// Fails with every missing, unexpected and mis-shaped key, or the first read error.
+    pub fn finish(self) -> Result<()> {
         if let Some(e) = self.read_error {
             return Err(e);
         }
@@ -132,7 +169,7 @@ impl Weights {
         let unexpected: Vec<String> = self
             .names
             .iter()
-            .filter(|(name, _)| !self.used.contains(*name) && name.as_str() != "lm_head.weight")
+            .filter(|(name, _)| !self.used.contains(*name) && name.as_str() != LM_HEAD)
             .map(|(_, original)| original.clone())
             .collect();
         if self.missing.is_empty() && unexpected.is_empty() && self.mis_shaped.is_empty() {
@@ -147,7 +184,7 @@ impl Weights {
     }
 }
 
-fn load_vision(w: &mut Weights, v: &mut Siglip) {
+fn load_vision(w: &mut WeightSource, v: &mut Siglip) {
     w.set(
         &mut v.patch_embedding.weight,
         "vision_tower.embeddings.patch_embedding.weight",
@@ -173,42 +210,69 @@ fn load_vision(w: &mut Weights, v: &mut Siglip) {
     w.layer_norm(&mut v.post_layernorm, "vision_tower.post_layernorm");
 }
 
-fn load_decoder(w: &mut Weights, d: &mut Gemma) {
-    w.set(
-        &mut d.embed_tokens.weight,
-        "language_model.embed_tokens.weight",
-    );
+fn load_decoder(w: &mut WeightSource, d: &mut Gemma) {
+    w.set(&mut d.embed_tokens.weight, EMBED);
     for (i, layer) in d.layers.iter_mut().enumerate() {
-        let p = format!("language_model.layers.{i}");
-        w.set(
-            &mut layer.input_layernorm.weight,
-            &format!("{p}.input_layernorm.weight"),
+        w.gemma_block(
+            GemmaBlock {
+                input_layernorm: &mut layer.input_layernorm,
+                attention: &mut layer.attention,
+                post_attention_layernorm: &mut layer.post_attention_layernorm,
+                mlp: &mut layer.mlp,
+            },
+            &format!("language_model.layers.{i}"),
         );
-        w.linear(
-            &mut layer.attention.q_proj,
-            &format!("{p}.self_attn.q_proj"),
-        );
-        w.linear(
-            &mut layer.attention.k_proj,
-            &format!("{p}.self_attn.k_proj"),
-        );
-        w.linear(
-            &mut layer.attention.v_proj,
-            &format!("{p}.self_attn.v_proj"),
-        );
-        w.linear(
-            &mut layer.attention.o_proj,
-            &format!("{p}.self_attn.o_proj"),
-        );
-        w.set(
-            &mut layer.post_attention_layernorm.weight,
-            &format!("{p}.post_attention_layernorm.weight"),
-        );
-        w.linear(&mut layer.mlp.gate_proj, &format!("{p}.mlp.gate_proj"));
-        w.linear(&mut layer.mlp.up_proj, &format!("{p}.mlp.up_proj"));
-        w.linear(&mut layer.mlp.down_proj, &format!("{p}.mlp.down_proj"));
     }
     w.set(&mut d.norm.weight, "language_model.norm.weight");
+}
+
+/// The parts of one Gemma block (the decoder's, or an action expert's of the same shape).
+pub struct GemmaBlock<'a> {
+    pub input_layernorm: &'a mut GemmaRmsNorm,
+    pub attention: &'a mut GemmaAttention,
+    pub post_attention_layernorm: &'a mut GemmaRmsNorm,
+    pub mlp: &'a mut GemmaMlp,
+}
+
+impl WeightSource {
+    /// A Gemma block stored as Hugging Face names it under `prefix`
+    /// (`input_layernorm`, `self_attn.{q,k,v,o}_proj`, `post_attention_layernorm`,
+    /// `mlp.{gate,up,down}_proj`).
+    pub fn gemma_block(&mut self, block: GemmaBlock<'_>, prefix: &str) {
+        let p = prefix;
+        self.set(
+            &mut block.input_layernorm.weight,
+            &format!("{p}.input_layernorm.weight"),
+        );
+        let attention = block.attention;
+        for (linear, name) in [
+            (&mut attention.q_proj, "q_proj"),
+            (&mut attention.k_proj, "k_proj"),
+            (&mut attention.v_proj, "v_proj"),
+            (&mut attention.o_proj, "o_proj"),
+        ] {
+            self.linear(linear, &format!("{p}.self_attn.{name}"));
+        }
+        self.set(
+            &mut block.post_attention_layernorm.weight,
+            &format!("{p}.post_attention_layernorm.weight"),
+        );
+        let mlp = block.mlp;
+        for (linear, name) in [
+            (&mut mlp.gate_proj, "gate_proj"),
+            (&mut mlp.up_proj, "up_proj"),
+            (&mut mlp.down_proj, "down_proj"),
+        ] {
+            self.linear(linear, &format!("{p}.mlp.{name}"));
+        }
+    }
+
+    /// Every weight of the PaliGemma `model` (vision tower, projector, decoder).
+    pub fn load_paligemma(&mut self, model: &mut PaliGemma) {
+        load_vision(self, &mut model.vision);
+        self.linear(&mut model.projector, "multi_modal_projector.linear");
+        load_decoder(self, &mut model.decoder);
+    }
 }
 
 /// Sets every weight of `model` (built with the checkpoint's sizes) from `checkpoint`.
@@ -218,10 +282,8 @@ pub fn load_paligemma_into(
     checkpoint: SafetensorsCheckpoint,
     device: &Device,
 ) -> Result<PaliGemma> {
-    let mut weights = Weights::new(checkpoint, device)?;
-    load_vision(&mut weights, &mut model.vision);
-    weights.linear(&mut model.projector, "multi_modal_projector.linear");
-    load_decoder(&mut weights, &mut model.decoder);
+    let mut weights = WeightSource::paligemma(checkpoint, device)?;
+    weights.load_paligemma(&mut model);
     weights.finish()?;
     Ok(model)
 }

@@ -379,6 +379,11 @@ pub struct TrainConfig {
     /// the intention head start fresh. The model's sizes must be the checkpoint's.
     #[serde(default)]
     pub init_vlm_from: Option<PathBuf>,
+    /// Start from a LeRobot PyTorch pi0 checkpoint (a `pretrained_model` folder or its
+    /// `model.safetensors`): the VLM, the action expert's blocks and its time MLP. The
+    /// 32-D state and action projections and the intention head start fresh.
+    #[serde(default)]
+    pub init_pi0_from: Option<PathBuf>,
     /// `model.lambda_intent` for the pre-training phase (absent = the same as
     /// post-training). Pre-training is where gaze labels are plentiful.
     #[serde(default)]
@@ -472,6 +477,7 @@ impl Default for TrainConfig {
             keep_every: None,
             init_from: None,
             init_vlm_from: None,
+            init_pi0_from: None,
         }
     }
 }
@@ -740,10 +746,11 @@ impl Validate for ExperimentConfig {
         };
         c.check(
             self.model.intention_embedding != IntentionEmbedding::VocabularyTail
-                || self.train.init_vlm_from.is_some(),
+                || self.train.init_vlm_from.is_some()
+                || self.train.init_pi0_from.is_some(),
             "intention_embedding",
             || {
-                "vocabulary_tail copies rows of a pre-trained vocabulary: set train.init_vlm_from to a PaliGemma folder, or use random or fourier".into()
+                "vocabulary_tail copies rows of a pre-trained vocabulary: set train.init_vlm_from (a PaliGemma folder) or train.init_pi0_from, or use random or fourier".into()
             },
         );
         problems
@@ -1053,13 +1060,18 @@ impl TrainConfig {
                 },
             );
         }
-        c.check(
-            self.init_from.is_none() || self.init_vlm_from.is_none(),
-            "init_vlm_from",
-            || {
-                "set train.init_from (a VLIA checkpoint, every weight) or train.init_vlm_from (a Hugging Face PaliGemma folder, the VLM), not both".into()
-            },
-        );
+        let starts = [
+            ("init_from", self.init_from.is_some()),
+            ("init_vlm_from", self.init_vlm_from.is_some()),
+            ("init_pi0_from", self.init_pi0_from.is_some()),
+        ];
+        let given: Vec<&str> = starts.iter().filter(|s| s.1).map(|s| s.0).collect();
+        c.check(given.len() <= 1, given.last().copied().unwrap_or(""), || {
+            format!(
+                "train.{} are starting points of their own: set one (init_from: a VLIA checkpoint, every weight; init_vlm_from: a Hugging Face PaliGemma folder, the VLM; init_pi0_from: a LeRobot pi0 checkpoint, the VLM and the expert), not both",
+                given.join(" and train.")
+            )
+        });
         if let Some(lora) = &self.lora {
             c.at_least("lora.rank", lora.rank, 1);
             if let Some(alpha) = lora.alpha {

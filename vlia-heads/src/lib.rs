@@ -10,6 +10,7 @@ pub mod intention;
 pub mod memory_estimate;
 pub mod model_config;
 pub mod model_inputs;
+pub mod pi0_import;
 pub mod policy;
 pub mod time_embedding;
 pub mod vlia;

@@ -152,10 +152,15 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
             })
         }
         (None, false) => {
-            let model = match (&config.train.init_from, &config.train.init_vlm_from) {
-                (Some(init), _) => checkpoint::load(init, fresh)?.model,
-                (None, Some(dir)) => setup.load_vlm(fresh, dir, &device)?,
-                (None, None) => fresh,
+            let train = &config.train;
+            let model = if let Some(init) = &train.init_from {
+                checkpoint::load(init, fresh)?.model
+            } else if let Some(dir) = &train.init_vlm_from {
+                setup.load_vlm(fresh, dir, &device)?
+            } else if let Some(path) = &train.init_pi0_from {
+                setup.load_pi0(fresh, path, &device, &options.progress)?
+            } else {
+                fresh
             };
             // Adapters go on after the starting weights are in: loading replaces parameters.
             let model = setup.with_lora(model);

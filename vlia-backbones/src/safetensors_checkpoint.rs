@@ -10,7 +10,7 @@
 //! a buffer of its own anyway.
 
 use std::cell::RefCell;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Component, Path, PathBuf};
@@ -34,7 +34,7 @@ const MAX_HEADER_BYTES: u64 = 100_000_000;
 #[derive(Clone, Debug)]
 struct TensorLocation {
     file: usize,
-    dtype: DType,
+    dtype: Dtype,
     shape: Vec<usize>,
     /// Absolute byte offset in the file, and length.
     start: u64,
@@ -50,6 +50,8 @@ pub struct SafetensorsCheckpoint {
     tensors: BTreeMap<String, TensorLocation>,
     /// The buffer reads go through.
     chunk: RefCell<Vec<u8>>,
+    /// The header's `__metadata__` strings, of every file (later files win on a clash).
+    header_metadata: HashMap<String, String>,
 }
 
 #[derive(Deserialize)]
@@ -97,6 +99,7 @@ impl SafetensorsCheckpoint {
             files: Vec::new(),
             tensors: BTreeMap::new(),
             chunk: RefCell::new(Vec::new()),
+            header_metadata: HashMap::new(),
         };
         for (name, location) in checkpoint.add_file(path)? {
             checkpoint.tensors.insert(name, location);
@@ -136,6 +139,7 @@ impl SafetensorsCheckpoint {
             files: Vec::new(),
             tensors: BTreeMap::new(),
             chunk: RefCell::new(Vec::new()),
+            header_metadata: HashMap::new(),
         };
         for (shard, listed) in shards {
             let path = dir.join(shard);
@@ -204,28 +208,18 @@ impl SafetensorsCheckpoint {
                 ),
             ));
         }
+        if let Some(strings) = metadata.metadata() {
+            self.header_metadata.extend(strings.clone());
+        }
         let index = self.files.len();
         let mut locations = Vec::new();
         for (name, info) in metadata.tensors() {
-            let dtype = match info.dtype {
-                Dtype::F32 => DType::F32,
-                Dtype::F16 => DType::F16,
-                Dtype::BF16 => DType::BF16,
-                other => {
-                    return Err(bad(
-                        path,
-                        format!(
-                            "tensor `{name}` has dtype {other:?}; only f32, f16 and bf16 are read"
-                        ),
-                    ));
-                }
-            };
             let (start, end) = info.data_offsets;
             locations.push((
                 name,
                 TensorLocation {
                     file: index,
-                    dtype,
+                    dtype: info.dtype,
                     shape: info.shape.clone(),
                     start: data_start + start as u64,
                     len: end - start,
@@ -234,6 +228,11 @@ impl SafetensorsCheckpoint {
         }
         self.files.push((path.to_path_buf(), file));
         Ok(locations)
+    }
+
+    /// The strings of the headers' `__metadata__` (what a writer recorded besides tensors).
+    pub fn header_metadata(&self) -> &HashMap<String, String> {
+        &self.header_metadata
     }
 
     /// What was opened: the folder's file or its index.
@@ -250,15 +249,27 @@ impl SafetensorsCheckpoint {
         self.tensors.get(name).map(|t| t.shape.as_slice())
     }
 
-    /// The dtype a tensor is stored in (reads convert it to f32).
-    pub fn stored_dtype(&self, name: &str) -> Option<DType> {
+    /// The dtype a tensor is stored in (reads convert f16 and bf16 to f32).
+    pub fn stored_dtype(&self, name: &str) -> Option<Dtype> {
         self.tensors.get(name).map(|t| t.dtype)
     }
 
-    /// Reads the tensor `name` from its file, as f32. `None` when there is no such tensor.
+    /// Reads the tensor `name` from its file, as f32 (from f32, f16 or bf16; other dtypes
+    /// are an error). `None` when there is no such tensor.
     pub fn read_f32(&self, name: &str) -> Option<Result<TensorData>> {
         let location = self.tensors.get(name)?;
         let (path, file) = &self.files[location.file];
+        let dtype = match location.dtype {
+            Dtype::F32 => DType::F32,
+            Dtype::F16 => DType::F16,
+            Dtype::BF16 => DType::BF16,
+            other => {
+                return Some(Err(bad(
+                    path,
+                    format!("tensor `{name}` has dtype {other:?}; only f32, f16 and bf16 are read"),
+                )));
+            }
+        };
         let elements = location.shape.iter().product::<usize>();
         let mut values: Vec<f32> = Vec::with_capacity(elements);
         // Through one small reused buffer, converted piece by piece into the f32 values:
@@ -277,7 +288,7 @@ impl SafetensorsCheckpoint {
             while left > 0 {
                 let n = left.min(chunk.len());
                 file.read_exact(&mut chunk[..n])?;
-                append_as_f32(&chunk[..n], location.dtype, &mut values);
+                append_as_f32(&chunk[..n], dtype, &mut values);
                 left -= n;
             }
             Ok(())
@@ -311,7 +322,7 @@ fn append_as_f32(bytes: &[u8], dtype: DType, out: &mut Vec<f32>) {
                 .chunks_exact(2)
                 .map(|b| burn::tensor::f16::from_le_bytes([b[0], b[1]]).to_f32()),
         ),
-        other => unreachable!("add_file admits f32, f16 and bf16 only, not {other:?}"),
+        other => unreachable!("read_f32 passes f32, f16 and bf16 only, not {other:?}"),
     }
 }
 
@@ -415,7 +426,7 @@ mod tests {
         let checkpoint = SafetensorsCheckpoint::open_dir(&scratch.0).unwrap();
         assert_eq!(checkpoint.names().collect::<Vec<_>>(), ["a", "b", "c"]);
         assert_eq!(checkpoint.shape("a"), Some(&[2, 2][..]));
-        assert_eq!(checkpoint.stored_dtype("b"), Some(DType::BF16));
+        assert_eq!(checkpoint.stored_dtype("b"), Some(Dtype::BF16));
         assert_eq!(values(&checkpoint, "a"), [1.0, -2.0, 3.5, 0.25]);
         // bf16 keeps 8 significant bits: 1e4 comes back rounded.
         assert_eq!(

@@ -92,7 +92,7 @@ fn a_sharded_bf16_checkpoint_gives_the_logits_of_transformers() {
         .to_string();
     assert_eq!(
         checkpoint.stored_dtype(&name),
-        Some(burn::tensor::DType::BF16)
+        Some(safetensors::Dtype::BF16)
     );
     let worst = max_logit_difference(&dir, &dir.join("logits.safetensors"));
     println!("sharded bf16: max |logit difference| vs transformers = {worst:e}");

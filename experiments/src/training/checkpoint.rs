@@ -314,12 +314,17 @@ fn apply_all(model: &mut Vlia, tensors: Vec<PackTensor>, what: &str, path: &Path
     Ok(())
 }
 
-/// Reads only the metadata of a checkpoint (cheap: the header).
+/// Reads only the metadata of a checkpoint (cheap: the header, not the tensors).
 pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
-    let bytes = std::fs::read(path).map_err(|e| ExperimentError::file(path, e))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes)
-        .map_err(|e| ExperimentError::file(path, format!("not a safetensors file: {e}")))?;
-    let metadata = header.metadata().clone().unwrap_or_default();
+    let file = vlia_backbones::safetensors_checkpoint::SafetensorsCheckpoint::open_file(path)
+        .map_err(|e| match e {
+            vlia_backbones::BackboneError::BadFile { message, .. } => {
+                ExperimentError::file(path, message)
+            }
+            vlia_backbones::BackboneError::Io { source, .. } => ExperimentError::file(path, source),
+            other => ExperimentError::file(path, other),
+        })?;
+    let metadata = file.header_metadata().clone();
     check_format(&metadata, path)?;
     parse(meta_field(&metadata, "meta", path)?, "meta", path)
 }

@@ -177,14 +177,6 @@ impl RunSetup {
         Ok(model)
     }
 
-    /// `model` with the adapters of `train.lora` attached (as it is without one).
-    pub fn with_lora(&self, model: Vlia) -> Vlia {
-        match &self.config.train.lora {
-            Some(lora) => crate::training::lora::apply(model, lora),
-            None => model,
-        }
-    }
-
     /// Generates the config's GazeWorld demonstrations, with a progress bar.
     pub fn generate_world(&self, progress: &ProgressOutput) -> Result<GazeWorld> {
         self.generate(&self.config.world, progress)

@@ -554,9 +554,10 @@ mod tests {
             &path,
             &[("ids", Dtype::I64, vec![1], 5i64.to_le_bytes().to_vec())],
         );
-        let err = SafetensorsCheckpoint::open_file(&path)
-            .unwrap_err()
-            .to_string();
+        // Any header opens; a dtype other than f32, f16 and bf16 is refused when read.
+        let checkpoint = SafetensorsCheckpoint::open_file(&path).unwrap();
+        assert_eq!(checkpoint.stored_dtype("ids"), Some(Dtype::I64));
+        let err = checkpoint.read_f32("ids").unwrap().unwrap_err().to_string();
         assert!(
             err.contains("tensor `ids` has dtype I64; only f32, f16 and bf16 are read"),
             "{err}"

@@ -37,9 +37,6 @@ pub fn vlia_config(
         }
     };
     apply_size(&config.size, &mut vlm, &mut expert)?;
-    if let Some(rows) = config.size.vocab_size {
-        vlm.decoder.vocab_size = rows;
-    }
     if vlm.decoder.vocab_size < vocab_size {
         return Err(HeadsError::Invalid(format!(
             "the decoder's embedding has {} rows, fewer than the tokenizer's {vocab_size} ids: raise model.size.vocab_size or use another tokenizer",
@@ -92,6 +89,7 @@ fn apply_size(
     set(&mut vlm.decoder.num_kv_heads, size.decoder_kv_heads);
     set(&mut vlm.decoder.head_dim, size.decoder_head_dim);
     set(&mut vlm.decoder.mlp_dim, size.decoder_mlp);
+    set(&mut vlm.decoder.vocab_size, size.vocab_size);
     set(&mut expert.width, size.expert_width);
     set(&mut expert.mlp_dim, size.expert_mlp);
     // The expert attends jointly with the decoder, layer by layer.

@@ -427,11 +427,10 @@ pub fn load_for(
 ) -> Result<Checkpoint> {
     let meta = read_meta(path)?;
     let fresh = setup.init_model(device)?;
-    let fresh = match &meta.config.train.lora {
-        Some(lora) => crate::training::lora::apply(fresh, lora),
-        None => fresh,
-    };
-    load(path, fresh)
+    load(
+        path,
+        crate::training::lora::attach(fresh, meta.config.train.lora.as_ref()),
+    )
 }
 
 /// The checkpoint file of step `step` in `dir`.

@@ -64,6 +64,15 @@ pub fn apply(model: Vlia, config: &LoraConfig) -> Vlia {
     }
 }
 
+/// `model` with the adapters of `config` attached, or as it is without a LoRA config:
+/// for a run's own `train.lora`, or for the one a checkpoint was trained with.
+pub fn attach(model: Vlia, config: Option<&LoraConfig>) -> Vlia {
+    match config {
+        Some(config) => apply(model, config),
+        None => model,
+    }
+}
+
 /// What trains under `config`: the adapters and the parts trained in full (for thawing
 /// a model after the frozen-backbone warm-up without thawing the adapted weights).
 pub fn trainable(config: &LoraConfig) -> ParamGroup {

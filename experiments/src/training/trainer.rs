@@ -20,7 +20,6 @@ use crate::run_setup::{ProgressOutput, RunSetup};
 use crate::training::batches::TrainingData;
 use crate::training::checkpoint::{self, CheckpointMeta};
 use crate::training::data_parallel::loss_and_gradients;
-use crate::training::ema;
 use crate::training::metrics_log::{MetricsLog, StepRecord};
 use crate::training::phase::{
     batch_size, first_action_step, largest_batch_size, min_learning_rate, phase_of,
@@ -28,6 +27,7 @@ use crate::training::phase::{
 };
 use crate::training::prefetch::{BatchPrefetcher, PreparedBatch};
 use crate::training::run_lock::RunLock;
+use crate::training::{ema, lora};
 
 /// How to run a training.
 #[derive(Clone, Debug)]
@@ -73,9 +73,9 @@ pub fn training_part(config: &ExperimentConfig) -> ExperimentConfig {
 /// Freezes or unfreezes the vision tower, the language model and the intention head.
 /// With LoRA, thawing gives back exactly what LoRA trains (adapters and the parts
 /// trained in full), never the adapted weights themselves.
-fn set_backbone_frozen(mut model: Vlia, frozen: bool, lora: Option<&LoraConfig>) -> Vlia {
-    if let (false, Some(lora)) = (frozen, lora) {
-        return model.unfreeze_group(crate::training::lora::trainable(lora));
+fn set_backbone_frozen(mut model: Vlia, frozen: bool, adapters: Option<&LoraConfig>) -> Vlia {
+    if let (false, Some(config)) = (frozen, adapters) {
+        return model.unfreeze_group(lora::trainable(config));
     }
     if frozen {
         model.vlm = model.vlm.freeze();
@@ -142,7 +142,7 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
                     ),
                 ));
             }
-            let loaded = checkpoint::load(&path, setup.with_lora(fresh))?;
+            let loaded = checkpoint::load(&path, lora::attach(fresh, config.train.lora.as_ref()))?;
             Ok(Start {
                 model: loaded.model,
                 ema: loaded.ema.map(|e| e.valid()),
@@ -163,7 +163,7 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
                 fresh
             };
             // Adapters go on after the starting weights are in: loading replaces parameters.
-            let model = setup.with_lora(model);
+            let model = lora::attach(model, train.lora.as_ref());
             Ok(Start {
                 ema: config.train.ema_decay.map(|_| model.valid()),
                 model,
@@ -230,7 +230,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         .progress
         .say(&data.intention_share_summary(config.data.intention_share));
     if train.lora.is_some() {
-        let (trained, total) = crate::training::lora::trained_parameters(&start.model);
+        let (trained, total) = lora::trained_parameters(&start.model);
         options.progress.say(&format!(
             "LoRA: {trained} of the model's {total} parameter values train ({:.1}%)",
             100.0 * trained as f64 / total.max(1) as f64

@@ -126,6 +126,13 @@ fn bad_configs_fail_naming_key_and_line() {
             ],
         ),
         (
+            "posttrain_wild_share_without_wild_clips.toml",
+            vec![
+                ":12:1: `world.human_wild_clips`",
+                "or data.posttrain_wild_share = 0.0",
+            ],
+        ),
+        (
             "init_from_and_init_vlm_from.toml",
             vec![":7:1: `train.init_vlm_from`", "not both"],
         ),

@@ -284,6 +284,14 @@ pub struct DataConfig {
     /// frames are then about a fifth of GazeWorld's clips; training prints the figure).
     #[serde(default)]
     pub intention_share: Option<f64>,
+    /// Share of post-training's human draws taken from the pre-training human data (the
+    /// in-the-wild clips, or `data.sources.pretrain_human`) instead of the on-task clips.
+    /// The paper post-trains on "a small amount of robot data and large-scale human data"
+    /// that gives "diverse supervision across object categories, object positions, and
+    /// scenes"; 0 = on-task clips only (50 scenes in the ablation, which 400 steps fit at
+    /// the cost of the held-out intention: docs/NOTES.md, session 14).
+    #[serde(default)]
+    pub posttrain_wild_share: f64,
     /// Datasets on disk in place of GazeWorld's demonstrations, per role (absent roles
     /// keep GazeWorld's).
     #[serde(default)]
@@ -300,6 +308,7 @@ impl Default for DataConfig {
             augment: None,
             delta_actions: true,
             intention_share: None,
+            posttrain_wild_share: 0.0,
             sources: DataSourcesConfig::default(),
         }
     }
@@ -308,9 +317,10 @@ impl Default for DataConfig {
 /// `[train]`: optimisation. A run is up to three phases: grounding (`grounding_steps`,
 /// 0 = none: the intention loss alone, on the intention frames of the in-the-wild clips),
 /// pre-training on in-the-wild human clips (`pretrain_steps`, 0 = none), then
-/// post-training on robot and on-task human samples mixed by `data.human_fraction`
-/// (`steps`). Each phase has its own warm-up and cosine decay and starts with a fresh
-/// optimiser, as the paper trains them separately.
+/// post-training on robot and human samples mixed by `data.human_fraction`, the human ones
+/// on-task or, at `data.posttrain_wild_share`, in the wild (`steps`). Each phase has its
+/// own warm-up and cosine decay and starts with a fresh optimiser, as the paper trains
+/// them separately.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
@@ -788,10 +798,19 @@ impl ExperimentConfig {
                     1.0 - f
                 )
             });
+            let wild_share = self.data.posttrain_wild_share;
+            let on_task = f * (1.0 - wild_share);
             let human = sources.posttrain_human.is_some() || w.human_on_task_clips > 0;
-            c.check(f <= 0.0 || human, "human_on_task_clips", || {
+            c.check(on_task <= 0.0 || human, "human_on_task_clips", || {
                 format!(
-                    "post-training draws a share {f} of on-task human samples (data.human_fraction): set at least 1 clip, or data.human_fraction = 0.0"
+                    "post-training draws a share {on_task} of on-task human samples (data.human_fraction x (1 - data.posttrain_wild_share)): set at least 1 clip, data.human_fraction = 0.0 or data.posttrain_wild_share = 1.0"
+                )
+            });
+            let wild = f * wild_share;
+            let pretrain_human = sources.pretrain_human.is_some() || w.human_wild_clips > 0;
+            c.check(wild <= 0.0 || pretrain_human, "human_wild_clips", || {
+                format!(
+                    "post-training draws a share {wild} of in-the-wild human samples (data.human_fraction x data.posttrain_wild_share): set at least 1 clip, or data.posttrain_wild_share = 0.0"
                 )
             });
         }
@@ -961,6 +980,7 @@ impl DataConfig {
             problems,
         };
         c.in_range("human_fraction", self.human_fraction, 0.0, 1.0);
+        c.in_range("posttrain_wild_share", self.posttrain_wild_share, 0.0, 1.0);
         if let Some(share) = self.intention_share {
             c.in_range("intention_share", share, 0.0, 1.0);
         }

@@ -71,7 +71,9 @@ fn pretrain_config(variant: &ExperimentConfig) -> ExperimentConfig {
     c.train.steps = 0;
     c.train.init_from = None;
     c.model.robot_intention = RobotIntention::default();
-    c.data.human_fraction = vlia_core::config::DataConfig::default().human_fraction;
+    let data_defaults = vlia_core::config::DataConfig::default();
+    c.data.human_fraction = data_defaults.human_fraction;
+    c.data.posttrain_wild_share = data_defaults.posttrain_wild_share;
     c.world.robot_demos = 0;
     for e in &mut c.embodiments {
         e.layout = LayoutKind::ZeroPad;

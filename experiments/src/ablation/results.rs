@@ -245,8 +245,13 @@ fn describe(v: &VariantResult) -> String {
     } else {
         ""
     };
+    let wild = if c.data.human_fraction > 0.0 && c.data.posttrain_wild_share > 0.0 {
+        format!(" ({} of it in the wild)", c.data.posttrain_wild_share)
+    } else {
+        String::new()
+    };
     format!(
-        "{}; post-train human share {}; {head}; CoT {}; ALOHA {layout}{oracle}",
+        "{}; post-train human share {}{wild}; {head}; CoT {}; ALOHA {layout}{oracle}",
         if v.pretrained {
             "pre-trained on human data"
         } else {

@@ -43,18 +43,24 @@ impl TrainingData {
         let wild = HumanFrames::new(sources.pretrain_human.as_ref(), share)?;
         let on_task = HumanFrames::new(sources.posttrain_human.as_ref(), share)?;
         let robot_frames = all_frames(sources.robot.as_ref());
+        let wild_share = config.data.posttrain_wild_share;
         let posttrain_mixture = if needs_posttrain {
             Some(
                 MixtureSampler::new(&[
-                    // The mixture picks the source; `on_task` draws its own frame.
-                    (human_fraction, on_task.all_len()),
+                    // The mixture picks the source; the human sources draw their own frame.
+                    // With no wild share this is the two-source mixture it always was: the
+                    // same random numbers, the same draws.
+                    (human_fraction * (1.0 - wild_share), on_task.all_len()),
+                    (human_fraction * wild_share, wild.all_len()),
                     (1.0 - human_fraction, robot_frames.len()),
                 ])
                 .map_err(|e| {
                     ExperimentError::Invalid(format!(
-                        "post-training mixes {} frames of {} and {} of {} at data.human_fraction = {human_fraction}: {e}",
+                        "post-training mixes {} frames of {}, {} of {} and {} of {} at data.human_fraction = {human_fraction} and data.posttrain_wild_share = {wild_share}: {e}",
                         on_task.all_len(),
                         sources.posttrain_human.describe(),
+                        wild.all_len(),
+                        sources.pretrain_human.describe(),
                         robot_frames.len(),
                         sources.robot.describe()
                     ))
@@ -112,38 +118,44 @@ impl TrainingData {
         )
     }
 
+    /// Which source and frame a draw of `phase` reads.
+    fn draw_frame<R: Rng>(&self, phase: Phase, rng: &mut R) -> Result<(Role, (usize, usize))> {
+        Ok(match phase {
+            Phase::Grounding => {
+                let frame = self.wild.draw_intention(rng).ok_or_else(|| {
+                    ExperimentError::Invalid(
+                        "grounding (train.grounding_steps) learns from the intention frames of the pre-training human data, and it has none: raise world.human_wild_clips, or give data.sources.pretrain_human a dataset that marks them (`vlia.intention_frame`)".into(),
+                    )
+                })?;
+                (Role::PretrainHuman, frame)
+            }
+            Phase::Pretrain => {
+                if self.wild.is_empty() {
+                    return Err(ExperimentError::Invalid(
+                        "pre-training needs in-the-wild human clips: set world.human_wild_clips above 0 or data.sources.pretrain_human".into(),
+                    ));
+                }
+                (Role::PretrainHuman, self.wild.draw(rng))
+            }
+            Phase::Posttrain => {
+                let mixture = self.posttrain_mixture.as_ref().ok_or_else(|| {
+                    ExperimentError::Invalid("this run has no post-training data".into())
+                })?;
+                match mixture.draw(rng) {
+                    (0, _) => (Role::PosttrainHuman, self.on_task.draw(rng)),
+                    (1, _) => (Role::PretrainHuman, self.wild.draw(rng)),
+                    (_, i) => (Role::Robot, self.robot_frames[i]),
+                }
+            }
+        })
+    }
+
     /// One batch of `phase`, every draw from `rng`.
     pub fn batch<R: Rng>(&mut self, phase: Phase, size: usize, rng: &mut R) -> Result<Batch> {
         let mut samples = Vec::with_capacity(size);
         let mut given = Vec::with_capacity(size);
         for _ in 0..size {
-            let (role, (index, t)) = match phase {
-                Phase::Grounding => {
-                    let frame = self.wild.draw_intention(rng).ok_or_else(|| {
-                        ExperimentError::Invalid(
-                            "grounding (train.grounding_steps) learns from the intention frames of the pre-training human data, and it has none: raise world.human_wild_clips, or give data.sources.pretrain_human a dataset that marks them (`vlia.intention_frame`)".into(),
-                        )
-                    })?;
-                    (Role::PretrainHuman, frame)
-                }
-                Phase::Pretrain => {
-                    if self.wild.is_empty() {
-                        return Err(ExperimentError::Invalid(
-                            "pre-training needs in-the-wild human clips: set world.human_wild_clips above 0 or data.sources.pretrain_human".into(),
-                        ));
-                    }
-                    (Role::PretrainHuman, self.wild.draw(rng))
-                }
-                Phase::Posttrain => {
-                    let mixture = self.posttrain_mixture.as_ref().ok_or_else(|| {
-                        ExperimentError::Invalid("this run has no post-training data".into())
-                    })?;
-                    match mixture.draw(rng) {
-                        (0, _) => (Role::PosttrainHuman, self.on_task.draw(rng)),
-                        (_, i) => (Role::Robot, self.robot_frames[i]),
-                    }
-                }
-            };
+            let (role, (index, t)) = self.draw_frame(phase, rng)?;
             let source = self.sources.get_mut(role);
             let mut sample = source.sample(index, t, self.horizon)?;
             // Robot frames have no gaze label, so a given (oracle) intention takes the
@@ -174,5 +186,77 @@ impl TrainingData {
         }
         batch.given_intention = given;
         Ok(batch)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run_setup::ProgressOutput;
+    use rand::SeedableRng;
+    use rand::rngs::StdRng;
+    use vlia_core::config::ExperimentConfig;
+    use vlia_core::config_load::parse_config;
+
+    fn data(wild_share: f64) -> TrainingData {
+        let registry = vlia_embodiments::builtin_registry();
+        let text = format!(
+            "[run]\nname = \"wild-share\"\n[model]\npreset = \"tiny\"\nhorizon = 8\n[[embodiments]]\nname = \"human_hands\"\n[[embodiments]]\nname = \"aloha\"\n[data]\nposttrain_wild_share = {wild_share}\n[train]\nsteps = 10\nwarmup_steps = 1\n[world]\nimage_size = 32\nhuman_on_task_clips = 2\nhuman_wild_clips = 3\nrobot_demos = 2\n"
+        );
+        let config: ExperimentConfig = parse_config(&text, "test config", &registry).unwrap();
+        let setup = RunSetup::new(&config, &registry).unwrap();
+        let mut sources = setup.training_sources(&ProgressOutput::Hidden).unwrap();
+        let stats = setup.norm_stats(&mut sources).unwrap();
+        TrainingData::new(&setup, sources, stats).unwrap()
+    }
+
+    /// The share of each role among 20,000 post-training draws.
+    fn role_shares(data: &TrainingData) -> [f64; 3] {
+        let mut rng = StdRng::seed_from_u64(5);
+        let mut counts = [0usize; 3];
+        let n = 20_000;
+        for _ in 0..n {
+            let (role, _) = data.draw_frame(Phase::Posttrain, &mut rng).unwrap();
+            counts[Role::ALL.iter().position(|&r| r == role).unwrap()] += 1;
+        }
+        counts.map(|c| c as f64 / n as f64)
+    }
+
+    #[test]
+    fn posttraining_takes_the_wild_share_of_its_human_draws_from_the_wild_clips() {
+        // Role::ALL is [pretrain human (wild), post-train human (on-task), robot]; the
+        // binomial sd at 20,000 draws is < 0.004.
+        for (share, expected) in [
+            (0.0, [0.0, 0.5, 0.5]),
+            (0.5, [0.25, 0.25, 0.5]),
+            (1.0, [0.5, 0.0, 0.5]),
+        ] {
+            let got = role_shares(&data(share));
+            for (g, e) in got.iter().zip(expected) {
+                assert!(
+                    (g - e).abs() < 0.015,
+                    "share {share}: {got:?}, expected {expected:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn no_wild_share_draws_what_the_two_source_mixture_drew() {
+        // Runs from before `data.posttrain_wild_share` must train on the same samples.
+        let data = data(0.0);
+        let two = MixtureSampler::new(&[
+            (0.5, data.on_task.all_len()),
+            (0.5, data.robot_frames.len()),
+        ])
+        .unwrap();
+        let (mut a, mut b) = (StdRng::seed_from_u64(9), StdRng::seed_from_u64(9));
+        for _ in 0..2_000 {
+            let expected = match two.draw(&mut b) {
+                (0, _) => (Role::PosttrainHuman, data.on_task.draw(&mut b)),
+                (_, i) => (Role::Robot, data.robot_frames[i]),
+            };
+            assert_eq!(data.draw_frame(Phase::Posttrain, &mut a).unwrap(), expected);
+        }
     }
 }

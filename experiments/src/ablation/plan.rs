@@ -153,25 +153,39 @@ mod tests {
     use super::*;
     use crate::ablation::config::AblationConfig;
 
+    /// The plan of the shipped ablation's variants under `preset`.
+    fn shipped_plan(
+        config: &AblationConfig,
+        preset: &toml::Table,
+        registry: &vlia_core::Registry,
+    ) -> Plan {
+        let variants: Vec<_> = config
+            .variants
+            .iter()
+            .map(|v| {
+                let variant = config.variant_config(v, preset, registry).unwrap();
+                (v.name.clone(), variant, v.pretrain)
+            })
+            .collect();
+        plan(Path::new("/out"), &variants).unwrap()
+    }
+
     #[test]
     fn the_shipped_ablation_shares_what_it_can() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/ablation.toml");
         let config = AblationConfig::load(&path).unwrap();
         let registry = vlia_embodiments::builtin_registry();
+        // The quick preset measures intention at 10 demonstrations, the full one acts at 100.
+        for (preset_name, demos) in [("quick", 10), ("full", 100)] {
+            let (_, preset) = config.preset(Some(preset_name)).unwrap();
+            let plan = shipped_plan(&config, preset, &registry);
+            let post = &plan.posttrains[plan.variants[0].posttrain].config;
+            assert_eq!(post.world.robot_demos, demos, "{preset_name}");
+            // Pre-training reads no robot data, so the demonstrations do not split it.
+            assert_eq!((plan.pretrains.len(), plan.posttrains.len()), (2, 6));
+        }
         let (_, preset) = config.preset(Some("quick")).unwrap();
-        let variants: Vec<_> = config
-            .variants
-            .iter()
-            .map(|v| {
-                (
-                    v.name.clone(),
-                    config.variant_config(v, preset, &registry).unwrap(),
-                    v.pretrain,
-                )
-            })
-            .collect();
-        let plan = plan(Path::new("/out"), &variants).unwrap();
-        assert_eq!((plan.pretrains.len(), plan.posttrains.len()), (2, 6));
+        let plan = shipped_plan(&config, preset, &registry);
         let by_name = |n: &str| plan.variants.iter().find(|v| v.name == n).unwrap();
         let (ours, no_cot, aligned, pi0, robot_only) = (
             by_name("ours"),

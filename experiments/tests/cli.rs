@@ -1,5 +1,7 @@
 //! End-to-end tests of the `vlia` binary as a user runs it.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -268,9 +270,7 @@ fn eval_in(dir: &Path, config: &str, checkpoint: &Path) -> Output {
 fn a_paligemma_folder_of_other_sizes_is_refused_before_training() {
     // The tiny HF fixture is a real PaliGemma folder, but not of the `tiny` preset's sizes:
     // `vlia train` must name the differences and write nothing.
-    let dir = std::env::temp_dir().join(format!("vlia-cli-init-vlm-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::fresh_dir("cli-init-vlm");
     let smoke =
         std::fs::read_to_string(workspace_root().join("experiments/configs/smoke.toml")).unwrap();
     let fixture = workspace_root().join("vlia-backbones/fixtures/tiny_paligemma_sharded_bf16");
@@ -335,9 +335,7 @@ fn training_starts_from_a_paligemma_folder_with_its_tokenizer() {
     let fixtures = workspace_root().join("vlia-backbones/fixtures");
     let hf_dir = fixtures.join("vlia_tiny_paligemma");
     let tokenizer = fixtures.join("gemma_tokenizer/tokenizer.json");
-    let dir = std::env::temp_dir().join(format!("vlia-cli-from-hf-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::fresh_dir("cli-from-hf");
     let config = format!(
         r#"[run]
 name = "from_paligemma"
@@ -412,9 +410,7 @@ fn lora_trains_the_adapters_alone_and_export_merges_them() {
     let fixtures = workspace_root().join("vlia-backbones/fixtures");
     let hf_dir = fixtures.join("vlia_tiny_paligemma");
     let tokenizer = fixtures.join("gemma_tokenizer/tokenizer.json");
-    let dir = std::env::temp_dir().join(format!("vlia-cli-lora-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::fresh_dir("cli-lora");
     let config = format!(
         r#"[run]
 name = "lora"
@@ -537,9 +533,7 @@ fn training_starts_from_a_lerobot_pi0_checkpoint() {
     let fixtures = workspace_root().join("vlia-backbones/fixtures");
     let pi0 = fixtures.join("tiny_pi0");
     let tokenizer = fixtures.join("gemma_tokenizer/tokenizer.json");
-    let dir = std::env::temp_dir().join(format!("vlia-cli-pi0-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::fresh_dir("cli-pi0");
     let config = format!(
         r#"[run]
 name = "from_pi0"
@@ -600,9 +594,7 @@ robot_demos = 3
 
 #[test]
 fn train_then_eval_the_smoke_config() {
-    let dir = std::env::temp_dir().join(format!("vlia-cli-train-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::fresh_dir("cli-train");
     let config = workspace_root().join("experiments/configs/smoke.toml");
     let config = config.to_str().unwrap();
 
@@ -679,9 +671,7 @@ fn train_then_eval_the_smoke_config() {
 /// evaluations did not run, instead of failing after computing them.
 #[test]
 fn eval_of_a_pretraining_checkpoint_gives_the_human_metrics() {
-    let dir = std::env::temp_dir().join(format!("vlia-cli-pretrain-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::fresh_dir("cli-pretrain");
     let smoke = std::fs::read_to_string(workspace_root().join("experiments/configs/smoke.toml"))
         .unwrap()
         .replace("name = \"smoke\"", "name = \"smoke-pretrain\"")

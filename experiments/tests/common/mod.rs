@@ -1,4 +1,4 @@
-//! Shared by the tests that need a trained checkpoint.
+//! Shared by the binary's integration tests: scratch folders, training, Python venvs.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -12,6 +12,7 @@ pub fn fresh_dir(tag: &str) -> PathBuf {
 }
 
 /// Writes `config` to `dir/<name>.toml` and trains it with the `vlia` binary.
+#[allow(dead_code)] // Not every test binary that includes this module trains through it.
 pub fn train(dir: &Path, name: &str, config: &str) {
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, config).unwrap();

@@ -135,6 +135,13 @@ fn bad_configs_fail_naming_key_and_line() {
             ],
         ),
         (
+            "human_only_posttraining_without_action_weight.toml",
+            vec![
+                ":10:1: `train.posttrain_human_action_weight`",
+                "Raise the weight, or lower data.human_fraction",
+            ],
+        ),
+        (
             "init_from_and_init_vlm_from.toml",
             vec![":7:1: `train.init_vlm_from`", "not both"],
         ),

@@ -3,14 +3,15 @@
 //! optimiser state in the checkpoint, once inside post-training) and
 //! resumed ends with the same metrics and bit-identical weights, EMA included, as an
 //! uninterrupted run of the same config on the same device and thread count. Two
-//! data-parallel threads train the same model as one, up to floating-point rounding.
+//! data-parallel threads train the same model as one, up to floating-point rounding,
+//! with either way of averaging the action loss.
 
 use std::path::Path;
 
 use burn::prelude::Device;
 use experiments::run_setup::{ProgressOutput, RunSetup};
 use experiments::training::metrics_log::{self, StepRecord};
-use experiments::training::{TrainOptions, train};
+use experiments::training::{Phase, TrainOptions, train};
 use vlia_core::ExperimentConfig;
 use vlia_core::config_load::parse_config;
 
@@ -192,8 +193,32 @@ fn values(bytes: &[u8]) -> Vec<f32> {
 
 #[test]
 fn two_threads_train_the_same_model_as_one() {
+    let per_value = one_and_two_threads_agree(CONFIG);
+    // With per-sample weights a shard's share of the action loss is its share of the
+    // samples, not of the counted values: the shards must still add up to the batch.
+    let config = CONFIG.replace(
+        "[train]\n",
+        "[train]\naction_loss_average = \"per_sample\"\n",
+    );
+    assert_ne!(config, CONFIG);
+    let per_sample = one_and_two_threads_agree(&config);
+    // And the setting reaches the loss: post-training mixes 48-D human and 14-D robot
+    // samples, whose weights it changes.
+    let post = |m: &[StepRecord]| -> Vec<f32> {
+        m.iter()
+            .filter(|r| r.phase == Phase::Posttrain)
+            .map(|r| r.loss)
+            .collect()
+    };
+    assert_eq!(post(&per_sample).len(), 6);
+    assert_ne!(post(&per_sample), post(&per_value));
+}
+
+/// Trains `config_text` on one thread and on two, checks that they agree, and returns
+/// the one-thread run's metrics.
+fn one_and_two_threads_agree(config_text: &str) -> Vec<StepRecord> {
     let registry = vlia_embodiments::builtin_registry();
-    let config: ExperimentConfig = parse_config(CONFIG, "resume test", &registry).unwrap();
+    let config: ExperimentConfig = parse_config(config_text, "resume test", &registry).unwrap();
     let setup = RunSetup::new(&config, &registry).unwrap();
     let root = tempfile::tempdir().unwrap();
     let (one, two) = (root.path().join("one"), root.path().join("two"));
@@ -229,4 +254,5 @@ fn two_threads_train_the_same_model_as_one() {
         worst_weight < 1e-4,
         "weights differ by up to {worst_weight:e}"
     );
+    ma
 }

@@ -21,8 +21,10 @@ pub struct Batch {
     pub states: Vec<f32>,
     /// `[B, H, 48]`.
     pub actions: Vec<f32>,
-    /// `[B, H, 48]`, 1.0 where the action loss counts (action mask and hand masks;
-    /// padded steps too, unless [`Batch::mask_padded_actions`] takes them out).
+    /// `[B, H, 48]`, each action value's weight in the loss: 1.0 where it counts (action
+    /// mask and hand masks; padded steps too, unless [`Batch::mask_padded_actions`] takes
+    /// them out), 0.0 elsewhere, unless [`Batch::weigh_action_loss_per_sample`] rescales
+    /// each sample's weights.
     pub action_loss_mask: Vec<f32>,
     /// `[B, H]`, true for chunk steps past their episode's end ([`Sample::action_is_pad`]).
     pub action_is_pad: Vec<bool>,
@@ -103,6 +105,49 @@ impl Batch {
         }
     }
 
+    /// Rescales each sample's action-loss weights to sum to one (a sample without counted
+    /// values keeps none), so that the loss's weighted mean averages each sample first and
+    /// then the samples (`train.action_loss_average = "per_sample"`). Apply after any
+    /// other masking.
+    pub fn weigh_action_loss_per_sample(&mut self) {
+        for weights in self
+            .action_loss_mask
+            .chunks_exact_mut(self.horizon * UNIFIED_DIM)
+        {
+            let total: f32 = weights.iter().sum();
+            if total > 0.0 {
+                weights.iter_mut().for_each(|w| *w /= total);
+            }
+        }
+    }
+
+    /// Multiplies each sample's action-loss weights by its factor in `factors` (one per
+    /// sample): the loss's weighted mean then weighs the samples relative to each other.
+    /// Errors when `factors` has another length or a negative or non-finite factor.
+    pub fn scale_action_loss(&mut self, factors: &[f32]) -> Result<()> {
+        if factors.len() != self.size {
+            return Err(CoreError::invalid(format!(
+                "{} action-loss factors for a batch of {} samples",
+                factors.len(),
+                self.size
+            )));
+        }
+        if let Some(bad) = factors.iter().find(|f| !f.is_finite() || **f < 0.0) {
+            return Err(CoreError::invalid(format!(
+                "action-loss factor {bad}: factors must be finite and >= 0"
+            )));
+        }
+        let per_sample = self.horizon * UNIFIED_DIM;
+        for (weights, &factor) in self
+            .action_loss_mask
+            .chunks_exact_mut(per_sample)
+            .zip(factors)
+        {
+            weights.iter_mut().for_each(|w| *w *= factor);
+        }
+        Ok(())
+    }
+
     /// Samples `rows` of the batch as a batch of their own (a data-parallel shard).
     /// Errors on an empty or out-of-range `rows`.
     pub fn rows(&self, rows: std::ops::Range<usize>) -> Result<Batch> {
@@ -173,6 +218,66 @@ mod tests {
         assert_eq!(batch.gaze_mask, vec![1.0, 0.0]);
         let second: f32 = batch.action_loss_mask[3 * UNIFIED_DIM..].iter().sum();
         assert_eq!(second, (3 * 24) as f32);
+    }
+
+    #[test]
+    fn per_sample_weights_make_every_counted_sample_weigh_one() {
+        let left_only = HandMask {
+            left: true,
+            right: false,
+        };
+        let both = sample(2, HandMask::BOTH, GazeLabel::MISSING);
+        let one_hand = sample(2, left_only, GazeLabel::MISSING);
+        let mut none = sample(2, HandMask::BOTH, GazeLabel::MISSING);
+        none.action_mask = ActionMask::NONE;
+        let mut batch = Batch::collate(&[both, one_hand, none]).unwrap();
+        let before = batch.action_loss_mask.clone();
+        batch.weigh_action_loss_per_sample();
+        let per_sample = 2 * UNIFIED_DIM;
+        let sums: Vec<f32> = batch
+            .action_loss_mask
+            .chunks_exact(per_sample)
+            .map(|w| w.iter().sum())
+            .collect();
+        assert!((sums[0] - 1.0).abs() < 1e-6 && (sums[1] - 1.0).abs() < 1e-6);
+        assert_eq!(sums[2], 0.0);
+        // The same values count, each sample's equally: 1/96 for two hands, 1/48 for one.
+        for (w, b) in batch.action_loss_mask.iter().zip(&before) {
+            assert_eq!(*w > 0.0, *b > 0.0);
+        }
+        assert_eq!(batch.action_loss_mask[0], 1.0 / 96.0);
+        assert_eq!(batch.action_loss_mask[per_sample], 1.0 / 48.0);
+    }
+
+    #[test]
+    fn scaling_the_action_loss_weighs_each_sample_by_its_factor() {
+        let samples = [
+            sample(2, HandMask::BOTH, GazeLabel::MISSING),
+            sample(2, HandMask::BOTH, GazeLabel::MISSING),
+        ];
+        let mut batch = Batch::collate(&samples).unwrap();
+        batch.scale_action_loss(&[0.0, 2.5]).unwrap();
+        let per_sample = 2 * UNIFIED_DIM;
+        assert!(
+            batch.action_loss_mask[..per_sample]
+                .iter()
+                .all(|&w| w == 0.0)
+        );
+        assert!(
+            batch.action_loss_mask[per_sample..]
+                .iter()
+                .all(|&w| w == 2.5)
+        );
+        let err = batch.scale_action_loss(&[1.0]).unwrap_err().to_string();
+        assert!(
+            err.contains("1 action-loss factors for a batch of 2"),
+            "{err}"
+        );
+        let err = batch
+            .scale_action_loss(&[1.0, -1.0])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("-1"), "{err}");
     }
 
     #[test]

@@ -204,6 +204,20 @@ pub enum IntentionDecode {
     Expected,
 }
 
+/// How the action loss averages its squared errors over a batch (`train.action_loss_average`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionLossAverage {
+    /// One mean over every counted action value: a sample weighs as much as it has
+    /// counted values, so a 48-D human sample weighs ~3.4x a 14-D ALOHA one.
+    #[default]
+    PerValue,
+    /// Each sample's mean first, then the mean over samples: every sample weighs the same
+    /// whatever its embodiment's action dimension, so the human:robot mixture is also the
+    /// action loss's.
+    PerSample,
+}
+
 /// `[model.size]`: per-tower sizes over the preset. The action expert shares attention
 /// with the decoder, so its depth and heads follow the decoder's.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -403,6 +417,15 @@ pub struct TrainConfig {
     /// Off (openpi's way) they train the model to hold the final pose.
     #[serde(default)]
     pub mask_padded_actions: bool,
+    /// How the action loss averages over a batch: per counted value (the default) or per
+    /// sample first.
+    #[serde(default)]
+    pub action_loss_average: ActionLossAverage,
+    /// The weight of human samples' action values relative to robot samples' in
+    /// post-training's action loss (1 = the same; 0 = human samples train the intention
+    /// only). Pre-training has human samples alone and ignores it.
+    #[serde(default = "default_one")]
+    pub posttrain_human_action_weight: f64,
     /// Low-rank adapters instead of full fine-tuning (absent = every weight trains).
     #[serde(default)]
     pub lora: Option<LoraConfig>,
@@ -469,6 +492,8 @@ impl Default for TrainConfig {
         TrainConfig {
             pretrain_lambda_intent: None,
             mask_padded_actions: false,
+            action_loss_average: ActionLossAverage::default(),
+            posttrain_human_action_weight: 1.0,
             lora: None,
             grounding_steps: 0,
             grounding_batch_size: None,
@@ -647,6 +672,9 @@ fn default_output_dir() -> PathBuf {
 fn default_true() -> bool {
     true
 }
+fn default_one() -> f64 {
+    1.0
+}
 fn default_horizon() -> usize {
     16
 }
@@ -798,6 +826,14 @@ impl ExperimentConfig {
                     1.0 - f
                 )
             });
+            if f >= 1.0 && self.train.posttrain_human_action_weight <= 0.0 {
+                c.problems.push(ConfigProblem::new(
+                    "train.posttrain_human_action_weight",
+                    format!(
+                        "post-training draws human samples only (data.human_fraction = {f}), and a weight of 0 leaves their actions out: post-training would train no actions. Raise the weight, or lower data.human_fraction"
+                    ),
+                ));
+            }
             let wild_share = self.data.posttrain_wild_share;
             let on_task = f * (1.0 - wild_share);
             let human = sources.posttrain_human.is_some() || w.human_on_task_clips > 0;
@@ -1039,6 +1075,12 @@ impl TrainConfig {
         if let Some(l) = self.pretrain_lambda_intent {
             c.in_range("pretrain_lambda_intent", l, 0.0, 1e6);
         }
+        c.in_range(
+            "posttrain_human_action_weight",
+            self.posttrain_human_action_weight,
+            0.0,
+            1e6,
+        );
         c.positive("learning_rate", self.learning_rate);
         let floors = [
             ("min_learning_rate", Some(self.min_learning_rate)),

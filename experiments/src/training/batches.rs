@@ -3,7 +3,7 @@
 
 use rand::Rng;
 use vlia_core::augment::{AugmentConfig, Augmentation};
-use vlia_core::config::RobotIntention;
+use vlia_core::config::{ActionLossAverage, RobotIntention};
 use vlia_core::mixture::MixtureSampler;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::sample_source::{Role, TrainingSources, all_frames};
@@ -31,6 +31,10 @@ pub struct TrainingData {
     oracle_for_robot: bool,
     /// `train.mask_padded_actions`.
     mask_padded_actions: bool,
+    /// `train.action_loss_average`.
+    action_loss_average: ActionLossAverage,
+    /// `train.posttrain_human_action_weight`.
+    posttrain_human_action_weight: f32,
 }
 
 impl TrainingData {
@@ -81,6 +85,8 @@ impl TrainingData {
             posttrain_mixture,
             oracle_for_robot: config.model.robot_intention == RobotIntention::Oracle,
             mask_padded_actions: config.train.mask_padded_actions,
+            action_loss_average: config.train.action_loss_average,
+            posttrain_human_action_weight: config.train.posttrain_human_action_weight as f32,
         })
     }
 
@@ -154,8 +160,10 @@ impl TrainingData {
     pub fn batch<R: Rng>(&mut self, phase: Phase, size: usize, rng: &mut R) -> Result<Batch> {
         let mut samples = Vec::with_capacity(size);
         let mut given = Vec::with_capacity(size);
+        let mut roles = Vec::with_capacity(size);
         for _ in 0..size {
             let (role, (index, t)) = self.draw_frame(phase, rng)?;
+            roles.push(role);
             let source = self.sources.get_mut(role);
             let mut sample = source.sample(index, t, self.horizon)?;
             // Robot frames have no gaze label, so a given (oracle) intention takes the
@@ -184,6 +192,23 @@ impl TrainingData {
         if self.mask_padded_actions {
             batch.mask_padded_actions();
         }
+        if self.action_loss_average == ActionLossAverage::PerSample {
+            batch.weigh_action_loss_per_sample();
+        }
+        let human_weight = self.posttrain_human_action_weight;
+        if phase == Phase::Posttrain && human_weight != 1.0 {
+            let factors: Vec<f32> = roles
+                .iter()
+                .map(|&role| {
+                    if role == Role::Robot {
+                        1.0
+                    } else {
+                        human_weight
+                    }
+                })
+                .collect();
+            batch.scale_action_loss(&factors)?;
+        }
         batch.given_intention = given;
         Ok(batch)
     }
@@ -199,9 +224,14 @@ mod tests {
     use vlia_core::config_load::parse_config;
 
     fn data(wild_share: f64) -> TrainingData {
+        data_with(wild_share, "")
+    }
+
+    /// `data(wild_share)` with `train_keys` added to its `[train]` table.
+    fn data_with(wild_share: f64, train_keys: &str) -> TrainingData {
         let registry = vlia_embodiments::builtin_registry();
         let text = format!(
-            "[run]\nname = \"wild-share\"\n[model]\npreset = \"tiny\"\nhorizon = 8\n[[embodiments]]\nname = \"human_hands\"\n[[embodiments]]\nname = \"aloha\"\n[data]\nposttrain_wild_share = {wild_share}\n[train]\nsteps = 10\nwarmup_steps = 1\n[world]\nimage_size = 32\nhuman_on_task_clips = 2\nhuman_wild_clips = 3\nrobot_demos = 2\n"
+            "[run]\nname = \"wild-share\"\n[model]\npreset = \"tiny\"\nhorizon = 8\n[[embodiments]]\nname = \"human_hands\"\n[[embodiments]]\nname = \"aloha\"\n[data]\nposttrain_wild_share = {wild_share}\n[train]\nsteps = 10\nwarmup_steps = 1\n{train_keys}\n[world]\nimage_size = 32\nhuman_on_task_clips = 2\nhuman_wild_clips = 3\nrobot_demos = 2\n"
         );
         let config: ExperimentConfig = parse_config(&text, "test config", &registry).unwrap();
         let setup = RunSetup::new(&config, &registry).unwrap();
@@ -258,5 +288,46 @@ mod tests {
             };
             assert_eq!(data.draw_frame(Phase::Posttrain, &mut a).unwrap(), expected);
         }
+    }
+
+    #[test]
+    fn the_human_action_weight_scales_only_post_training_human_rows() {
+        let mut plain = data(0.5);
+        let mut weighted = data_with(0.5, "posttrain_human_action_weight = 0.25");
+        let per_sample = 8 * vlia_core::UNIFIED_DIM;
+        let draw = |data: &mut TrainingData, phase| {
+            data.batch(phase, 16, &mut StdRng::seed_from_u64(3))
+                .unwrap()
+        };
+        let (a, b) = (
+            draw(&mut plain, Phase::Posttrain),
+            draw(&mut weighted, Phase::Posttrain),
+        );
+        assert_eq!(a.embodiments, b.embodiments);
+        let humans = a.embodiments.iter().filter(|e| *e == "human_hands").count();
+        assert!(humans > 0 && humans < 16, "{humans} human rows of 16");
+        let rows = a.action_loss_mask.chunks_exact(per_sample);
+        for ((embodiment, x), y) in a
+            .embodiments
+            .iter()
+            .zip(rows)
+            .zip(b.action_loss_mask.chunks_exact(per_sample))
+        {
+            let factor = if embodiment == "human_hands" {
+                0.25
+            } else {
+                1.0
+            };
+            assert!(x.iter().any(|&w| w > 0.0));
+            for (w, v) in x.iter().zip(y) {
+                assert_eq!(w * factor, *v, "{embodiment}");
+            }
+        }
+        // Pre-training has human samples alone: its weights stay as they were.
+        let (a, b) = (
+            draw(&mut plain, Phase::Pretrain),
+            draw(&mut weighted, Phase::Pretrain),
+        );
+        assert_eq!(a.action_loss_mask, b.action_loss_mask);
     }
 }

@@ -181,6 +181,16 @@ mod tests {
             let plan = shipped_plan(&config, preset, &registry);
             let post = &plan.posttrains[plan.variants[0].posttrain].config;
             assert_eq!(post.world.robot_demos, demos, "{preset_name}");
+            // The full preset widens the expert of every phase; the quick one keeps tiny's.
+            let expert = (preset_name == "full").then_some((64, 256));
+            for phase in plan.pretrains.iter().chain(&plan.posttrains) {
+                let size = &phase.config.model.size;
+                assert_eq!(
+                    size.expert_width.zip(size.expert_mlp),
+                    expert,
+                    "{preset_name}"
+                );
+            }
             // Pre-training reads no robot data, so the demonstrations do not split it.
             assert_eq!((plan.pretrains.len(), plan.posttrains.len()), (2, 6));
         }

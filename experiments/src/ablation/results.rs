@@ -6,7 +6,9 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use vlia_core::config::{ExperimentConfig, IntentionDecode, IntentionHeadConfig};
+use vlia_core::config::{
+    ActionLossAverage, ExperimentConfig, IntentionDecode, IntentionHeadConfig,
+};
 use vlia_sim::human_demo::ClipPhase;
 
 use crate::ablation::config::AblationConfig;
@@ -250,8 +252,19 @@ fn describe(v: &VariantResult) -> String {
     } else {
         String::new()
     };
+    let weight = c.train.posttrain_human_action_weight;
+    let human_actions = if c.data.human_fraction > 0.0 && weight != 1.0 {
+        format!("; human actions weighted {weight}")
+    } else {
+        String::new()
+    };
+    let per_sample = if c.train.action_loss_average == ActionLossAverage::PerSample {
+        "; action loss per sample"
+    } else {
+        ""
+    };
     format!(
-        "{}; post-train human share {}{wild}; {head}; CoT {}; ALOHA {layout}{oracle}",
+        "{}; post-train human share {}{wild}{human_actions}{per_sample}; {head}; CoT {}; ALOHA {layout}{oracle}",
         if v.pretrained {
             "pre-trained on human data"
         } else {

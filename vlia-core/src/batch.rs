@@ -110,15 +110,15 @@ impl Batch {
     /// then the samples (`train.action_loss_average = "per_sample"`). Apply after any
     /// other masking.
     pub fn weigh_action_loss_per_sample(&mut self) {
-        for weights in self
+        let factors: Vec<f32> = self
             .action_loss_mask
-            .chunks_exact_mut(self.horizon * UNIFIED_DIM)
-        {
-            let total: f32 = weights.iter().sum();
-            if total > 0.0 {
-                weights.iter_mut().for_each(|w| *w /= total);
-            }
-        }
+            .chunks_exact(self.horizon * UNIFIED_DIM)
+            .map(|weights| {
+                let total: f32 = weights.iter().sum();
+                if total > 0.0 { 1.0 / total } else { 0.0 }
+            })
+            .collect();
+        self.scale_rows(&factors);
     }
 
     /// Multiplies each sample's action-loss weights by its factor in `factors` (one per
@@ -137,6 +137,12 @@ impl Batch {
                 "action-loss factor {bad}: factors must be finite and >= 0"
             )));
         }
+        self.scale_rows(factors);
+        Ok(())
+    }
+
+    /// Multiplies each sample's action-loss weights by its factor (checked by callers).
+    fn scale_rows(&mut self, factors: &[f32]) {
         let per_sample = self.horizon * UNIFIED_DIM;
         for (weights, &factor) in self
             .action_loss_mask
@@ -145,7 +151,6 @@ impl Batch {
         {
             weights.iter_mut().for_each(|w| *w *= factor);
         }
-        Ok(())
     }
 
     /// Samples `rows` of the batch as a batch of their own (a data-parallel shard).

@@ -4,7 +4,8 @@
 //! resumed ends with the same metrics and bit-identical weights, EMA included, as an
 //! uninterrupted run of the same config on the same device and thread count. Two
 //! data-parallel threads train the same model as one, up to floating-point rounding,
-//! with either way of averaging the action loss.
+//! with either way of averaging the action loss. A run folder moved and renamed as a
+//! whole still resumes.
 
 use std::path::Path;
 
@@ -181,6 +182,24 @@ fn resuming_with_another_config_is_refused() {
         error.contains("train.learning_rate: 0.001 vs 0.0005"),
         "the key and both values are named: {error}"
     );
+}
+
+#[test]
+fn a_run_folder_moved_and_renamed_still_resumes() {
+    let registry = vlia_embodiments::builtin_registry();
+    let config: ExperimentConfig = parse_config(CONFIG, "resume test", &registry).unwrap();
+    let root = tempfile::tempdir().unwrap();
+    let (before, after) = (root.path().join("before"), root.path().join("elsewhere"));
+    let setup = RunSetup::new(&config, &registry).unwrap();
+    train(&setup, &options(&before, false, Some(2), 1)).unwrap();
+    std::fs::rename(&before, &after).unwrap();
+    let mut moved = config.clone();
+    moved.run.name = "renamed".into();
+    moved.run.output_dir = root.path().to_path_buf();
+    let setup = RunSetup::new(&moved, &registry).unwrap();
+    let resumed = train(&setup, &options(&after, true, None, 1)).unwrap();
+    assert_eq!(resumed.steps_done, 15);
+    assert_eq!(metrics(&after).len(), 15);
 }
 
 /// The tensors of a checkpoint as f32 values (the model's and EMA's are stored in f32).

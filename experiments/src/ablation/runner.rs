@@ -26,7 +26,7 @@ use crate::evaluation::{EvalOptions, evaluate};
 use crate::run_setup::{ProgressOutput, RunSetup};
 use crate::training::checkpoint;
 use crate::training::phase::total_steps;
-use crate::training::trainer::training_part;
+use crate::training::trainer::training_differences;
 use crate::training::{TrainOptions, train};
 
 /// How to run an ablation.
@@ -79,10 +79,14 @@ fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Re
     let pick = |model, ema| eval_weights(job.config.eval.use_ema, model, ema);
     if let Some(path) = &latest {
         let meta = checkpoint::read_meta(path)?;
-        if training_part(&meta.config) != training_part(&job.config) {
+        let changed = training_differences(&meta.config, &job.config);
+        if !changed.is_empty() {
             return Err(ExperimentError::file(
                 &job.dir,
-                "holds a training of another config: delete the folder (or choose another [ablation] name) to retrain",
+                format!(
+                    "holds a training of another config ({}; checkpoint vs plan): delete the folder (or choose another [ablation] name) to retrain",
+                    changed.join(", ")
+                ),
             ));
         }
         if meta.step == total {

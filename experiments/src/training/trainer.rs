@@ -62,12 +62,25 @@ pub struct TrainOutcome {
     pub train_seconds: f64,
 }
 
-/// The config a checkpoint must match to be resumed: everything except `[eval]`, which
-/// changes nothing about training.
+/// The config a checkpoint must match to be resumed or reused: everything except
+/// `[eval]`, which changes nothing about training, and where the run is kept
+/// (`run.name`, `run.output_dir`), so that a run folder moved or renamed as a whole
+/// still resumes.
 pub fn training_part(config: &ExperimentConfig) -> ExperimentConfig {
     let mut c = config.clone();
     c.eval = Default::default();
+    c.run.name.clear();
+    c.run.output_dir = Default::default();
     c
+}
+
+/// How the training part of `config` differs from that of a checkpoint's `trained`
+/// config, one `key: checkpoint vs config` line per difference (empty: it may resume).
+pub fn training_differences(trained: &ExperimentConfig, config: &ExperimentConfig) -> Vec<String> {
+    vlia_core::config_diff::differences(&training_part(trained), &training_part(config))
+        .iter()
+        .map(ToString::to_string)
+        .collect()
 }
 
 /// Freezes or unfreezes the vision tower, the language model and the intention head.
@@ -126,13 +139,7 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
         )),
         (Some(path), true) => {
             let meta = checkpoint::read_meta(&path)?;
-            let changed: Vec<String> = vlia_core::config_diff::differences(
-                &training_part(&meta.config),
-                &training_part(config),
-            )
-            .iter()
-            .map(ToString::to_string)
-            .collect();
+            let changed = training_differences(&meta.config, config);
             if !changed.is_empty() {
                 return Err(ExperimentError::file(
                     &path,

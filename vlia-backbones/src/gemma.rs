@@ -8,6 +8,7 @@ use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::prelude::*;
 
 use crate::attention::{attend_grouped, merge_heads, split_heads};
+use crate::fused::linear::linear;
 use crate::kv_cache::{KvCache, LayerCache};
 use crate::rms_norm::{GemmaRmsNorm, GemmaRmsNormConfig};
 use crate::rotary::Rotary;
@@ -114,16 +115,16 @@ impl GemmaAttention {
     /// - output: q `[batch, heads, seq, head_dim]`, k and v `[batch, kv_heads, seq, head_dim]`
     pub fn qkv(&self, x: Tensor<3>, rotary: &Rotary) -> (Tensor<4>, Tensor<4>, Tensor<4>) {
         let q = split_heads(
-            self.q_proj.forward(x.clone()),
+            linear(&self.q_proj, x.clone()),
             self.num_heads,
             self.head_dim,
         );
         let k = split_heads(
-            self.k_proj.forward(x.clone()),
+            linear(&self.k_proj, x.clone()),
             self.num_kv_heads,
             self.head_dim,
         );
-        let v = split_heads(self.v_proj.forward(x), self.num_kv_heads, self.head_dim);
+        let v = split_heads(linear(&self.v_proj, x), self.num_kv_heads, self.head_dim);
         (rotary.apply(q), rotary.apply(k), v)
     }
 
@@ -141,7 +142,7 @@ impl GemmaAttention {
         mask: Option<Tensor<4, Bool>>,
     ) -> Tensor<3> {
         let out = attend_grouped(q, k, v, mask);
-        self.o_proj.forward(merge_heads(out))
+        linear(&self.o_proj, merge_heads(out))
     }
 }
 
@@ -155,8 +156,8 @@ pub struct GemmaMlp {
 
 impl GemmaMlp {
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let gate = gelu_tanh(self.gate_proj.forward(x.clone()));
-        self.down_proj.forward(gate * self.up_proj.forward(x))
+        let gate = gelu_tanh(linear(&self.gate_proj, x.clone()));
+        linear(&self.down_proj, gate * linear(&self.up_proj, x))
     }
 }
 

@@ -7,6 +7,7 @@ use burn::prelude::*;
 
 use vlia_core::config::ModelPreset;
 
+use crate::fused::linear::linear;
 use crate::gemma::{Gemma, GemmaConfig};
 use crate::kv_cache::KvCache;
 use crate::siglip::{Siglip, SiglipConfig};
@@ -91,7 +92,7 @@ impl PaliGemma {
     /// - pixels: `[batch, 3, H, W]` in [-1, 1] -> `[batch, patches, width]`
     pub fn image_embeddings(&self, pixels: Tensor<4>) -> Tensor<3> {
         let width = self.decoder.width as f64;
-        self.projector.forward(self.vision.forward(pixels)) / width.sqrt()
+        linear(&self.projector, self.vision.forward(pixels)) / width.sqrt()
     }
 
     /// The prefix `[image tokens][text tokens]` as input embeddings.

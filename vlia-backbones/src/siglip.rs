@@ -10,6 +10,7 @@ use burn::prelude::*;
 
 use crate::attention::{attend, merge_heads, split_heads};
 use crate::fused::layer_norm::layer_norm;
+use crate::fused::linear::linear;
 
 /// Sizes of a SigLIP vision tower.
 #[derive(Config, Debug, PartialEq)]
@@ -88,15 +89,17 @@ impl SiglipLayer {
         let head_dim = width / self.num_heads;
         let eps = self.layer_norm_eps;
         let h = layer_norm(&self.layer_norm1, eps, x.clone());
-        let q = split_heads(self.q_proj.forward(h.clone()), self.num_heads, head_dim);
-        let k = split_heads(self.k_proj.forward(h.clone()), self.num_heads, head_dim);
-        let v = split_heads(self.v_proj.forward(h), self.num_heads, head_dim);
-        let x = x + self.out_proj.forward(merge_heads(attend(q, k, v, None)));
-        let h = self.fc2.forward(gelu_tanh(self.fc1.forward(layer_norm(
-            &self.layer_norm2,
-            eps,
-            x.clone(),
-        ))));
+        let q = split_heads(linear(&self.q_proj, h.clone()), self.num_heads, head_dim);
+        let k = split_heads(linear(&self.k_proj, h.clone()), self.num_heads, head_dim);
+        let v = split_heads(linear(&self.v_proj, h), self.num_heads, head_dim);
+        let x = x + linear(&self.out_proj, merge_heads(attend(q, k, v, None)));
+        let h = linear(
+            &self.fc2,
+            gelu_tanh(linear(
+                &self.fc1,
+                layer_norm(&self.layer_norm2, eps, x.clone()),
+            )),
+        );
         x + h
     }
 }

@@ -13,6 +13,7 @@ use vlia_backbones::gemma::{GemmaAttention, GemmaConfig, GemmaMlp};
 use vlia_backbones::rms_norm::{GemmaRmsNorm, GemmaRmsNormConfig};
 
 use crate::time_embedding::time_embedding;
+use vlia_backbones::fused::linear::linear;
 
 /// Sizes of the action expert. Depth, heads, KV heads and head_dim must equal the VLM's,
 /// since both share each layer's attention.
@@ -167,14 +168,15 @@ impl FlowExpert {
         let body = self
             .embodiment
             .forward(context.embodiments.clone().reshape([b, 1])); // [b, 1, w]
-        let state_token = self.state_in.forward(state).reshape([b, 1, self.width]) + body.clone();
+        let state_token = linear(&self.state_in, state).reshape([b, 1, self.width]) + body.clone();
         let time = time_embedding(time, self.width)
             .reshape([b, 1, self.width])
             .repeat_dim(1, h);
-        let actions = self.action_in.forward(noisy);
-        let fused = self.time_out.forward(silu(
-            self.time_in.forward(Tensor::cat(vec![actions, time], 2)),
-        ));
+        let actions = linear(&self.action_in, noisy);
+        let fused = linear(
+            &self.time_out,
+            silu(linear(&self.time_in, Tensor::cat(vec![actions, time], 2))),
+        );
         let mut x = Tensor::cat(vec![state_token, fused + body], 1);
         // Every layer has the same head size and RoPE base: one rotation for all.
         let rotary = self
@@ -194,7 +196,6 @@ impl FlowExpert {
                     .attend(q, keys, values, context.mask.clone());
             x = x.clone() + layer.mlp.forward(layer.post_attention_layernorm.forward(x));
         }
-        self.action_out
-            .forward(self.norm.forward(x).narrow(1, 1, h))
+        linear(&self.action_out, self.norm.forward(x).narrow(1, 1, h))
     }
 }

@@ -22,6 +22,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
+use vlia_backbones::fused::linear::linear;
 use vlia_backbones::gemma::{embedding_initializer, embedding_std};
 use vlia_backbones::mask::positions;
 use vlia_backbones::{KvCache, PaliGemma, PaliGemmaConfig};
@@ -357,7 +358,7 @@ impl Vlia {
             if step == k {
                 break; // the last token is fed only for its keys and values
             }
-            let step_logits = self.intention_classifier.forward(hidden.reshape([b, w]));
+            let step_logits = linear(&self.intention_classifier, hidden.reshape([b, w]));
             let chosen = choose(step, step_logits.clone());
             for (row, t) in tokens.iter_mut().zip(&chosen) {
                 row.push(*t);

@@ -1,7 +1,8 @@
 //! Fused CPU kernels, with their own backward passes, for the elementwise chains that
 //! dominate a small model's training step on Burn's flex backend: the attention softmax,
 //! the tanh-GELU of every MLP, the RMS and layer normalisations before every block and
-//! the rotary position embedding of every query and key.
+//! the rotary position embedding of every query and key; and the linear layers, whose
+//! matmul outputs flex zeroes and copies before writing them ([`linear`]).
 //!
 //! Why by hand: Burn's autodiff builds both from primitive operations (softmax from
 //! max / sub / exp / sum / div, the GELU from five products and a sigmoid), each a pass
@@ -24,7 +25,9 @@ use burn::prelude::*;
 use burn::tensor::DType;
 
 pub mod gelu;
+mod gemm;
 pub mod layer_norm;
+pub mod linear;
 pub mod rms;
 pub mod rotary;
 pub mod softmax;

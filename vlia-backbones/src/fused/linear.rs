@@ -36,15 +36,10 @@ pub fn linear<const D: usize>(layer: &Linear, x: Tensor<D>) -> Tensor<D> {
     }
     match x_route {
         Route::FusedAutodiff => {
-            let primitive =
-                |t: Tensor<D>| t.try_into_primitive::<Autodiff<Flex>>().expect("routed");
-            let output = forward_autodiff(
-                primitive(x),
-                weight
-                    .try_into_primitive::<Autodiff<Flex>>()
-                    .expect("routed"),
-                bias.map(|b| b.try_into_primitive::<Autodiff<Flex>>().expect("routed")),
-            );
+            let x = x.try_into_primitive::<Autodiff<Flex>>().expect("routed");
+            let weight = weight.try_into_primitive::<Autodiff<Flex>>();
+            let bias = bias.map(|b| b.try_into_primitive::<Autodiff<Flex>>().expect("routed"));
+            let output = forward_autodiff(x, weight.expect("routed"), bias);
             Tensor::from_primitive::<Autodiff<Flex>>(output)
         }
         Route::Fused => {

@@ -110,6 +110,7 @@ pub(super) fn matmul_into(out: &mut [f32], accumulate: bool, lhs: Matrix, rhs: M
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_util::max_abs_difference;
 
     /// The product computed in f64 by the definition.
     fn reference(lhs: &Matrix, rhs: &Matrix) -> Vec<f32> {
@@ -139,20 +140,13 @@ mod tests {
         let expected = reference(&lhs, &rhs);
         let mut out = vec![f32::NAN; 35 * 9];
         matmul_into(&mut out, false, lhs, rhs);
-        let error = out
-            .iter()
-            .zip(&expected)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f32::max);
+        let error = max_abs_difference(&out, &expected);
         assert!(error < 1e-5, "max |difference| {error}");
         // Accumulating adds the product to what is there.
         let mut twice = out.clone();
         matmul_into(&mut twice, true, lhs, rhs);
-        let error = twice
-            .iter()
-            .zip(&out)
-            .map(|(a, b)| (a - 2.0 * b).abs())
-            .fold(0.0, f32::max);
+        let doubled: Vec<f32> = out.iter().map(|v| 2.0 * v).collect();
+        let error = max_abs_difference(&twice, &doubled);
         assert!(error < 1e-5, "max |difference| {error}");
     }
 

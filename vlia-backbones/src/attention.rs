@@ -2,6 +2,7 @@
 
 use burn::prelude::*;
 
+use crate::fused::matmul::scaled_matmul;
 use crate::fused::softmax::{masked_softmax_last, softmax_last};
 
 /// `[batch, seq, heads * head_dim]` -> `[batch, heads, seq, head_dim]`.
@@ -57,8 +58,9 @@ const MASKED_SCORE: f32 = f32::MIN;
 ///
 /// Written out rather than Burn's `attention` module op: on autodiff backends that op is
 /// composed of a dozen primitive operations on the `[batch, heads, seq_q, seq_k]` scores
-/// (a tracked max with indices, clamps, exp, sum, div), while here the scale goes on the
-/// smaller queries and the softmax is fused: on flex the mask goes into the softmax
+/// (a tracked max with indices, clamps, exp, sum, div), while here the two products are
+/// fused with the scale inside the first ([`scaled_matmul`]; elsewhere the scale goes on
+/// the smaller queries) and so is the softmax: on flex the mask goes into the softmax
 /// ([`masked_softmax_last`]), elsewhere it is one broadcast addition of a bias.
 ///
 /// # Shapes
@@ -70,8 +72,8 @@ pub fn attend(
     v: Tensor<4>,
     mask: Option<Tensor<4, Bool>>,
 ) -> Tensor<4> {
-    let scale = (q.dims()[3] as f64).sqrt().recip();
-    let scores = (q * scale).matmul(k.swap_dims(2, 3));
+    let scale = (q.dims()[3] as f64).sqrt().recip() as f32;
+    let scores = scaled_matmul(q, k.swap_dims(2, 3), scale);
     let weights = match mask {
         Some(mask) => masked_softmax_last(scores, mask, |scores, mask| {
             let bias =
@@ -80,7 +82,7 @@ pub fn attend(
         }),
         None => softmax_last(scores),
     };
-    weights.matmul(v)
+    scaled_matmul(weights, v, 1.0)
 }
 
 #[cfg(test)]

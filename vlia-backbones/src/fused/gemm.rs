@@ -53,12 +53,12 @@ impl<'a> Matrix<'a> {
     }
 }
 
-/// `out = lhs rhs`, or `out += lhs rhs` with `accumulate`, where `out` is the row-major
-/// `lhs.rows x rhs.cols` result.
+/// `out = scale * lhs rhs`, or `out += scale * lhs rhs` with `accumulate`, where `out` is
+/// the row-major `lhs.rows x rhs.cols` result.
 ///
 /// # Panics
 /// If the shapes disagree or an operand reaches outside its slice (a bug in the caller).
-pub(super) fn matmul_into(out: &mut [f32], accumulate: bool, lhs: Matrix, rhs: Matrix) {
+pub(super) fn matmul_into(out: &mut [f32], accumulate: bool, scale: f32, lhs: Matrix, rhs: Matrix) {
     let (m, k, n) = (lhs.rows, lhs.cols, rhs.cols);
     assert_eq!(k, rhs.rows, "matmul_into: inner dimensions differ");
     assert_eq!(out.len(), m * n, "matmul_into: output is not {m} x {n}");
@@ -98,7 +98,7 @@ pub(super) fn matmul_into(out: &mut [f32], accumulate: bool, lhs: Matrix, rhs: M
             stride(rhs.col_stride),
             stride(rhs.row_stride),
             1.0f32,
-            1.0f32,
+            scale,
             false,
             false,
             false,
@@ -139,12 +139,12 @@ mod tests {
         let rhs = Matrix::row_major(&data[100..100 + 9 * 17], 9, 17).transposed();
         let expected = reference(&lhs, &rhs);
         let mut out = vec![f32::NAN; 35 * 9];
-        matmul_into(&mut out, false, lhs, rhs);
+        matmul_into(&mut out, false, 1.0, lhs, rhs);
         let error = max_abs_difference(&out, &expected);
         assert!(error < 1e-5, "max |difference| {error}");
         // Accumulating adds the product to what is there.
         let mut twice = out.clone();
-        matmul_into(&mut twice, true, lhs, rhs);
+        matmul_into(&mut twice, true, 1.0, lhs, rhs);
         let doubled: Vec<f32> = out.iter().map(|v| 2.0 * v).collect();
         let error = max_abs_difference(&twice, &doubled);
         assert!(error < 1e-5, "max |difference| {error}");
@@ -156,6 +156,7 @@ mod tests {
         matmul_into(
             &mut out,
             false,
+            1.0,
             Matrix::row_major(&[], 2, 0),
             Matrix::row_major(&[], 0, 3),
         );
@@ -171,6 +172,7 @@ mod tests {
         matmul_into(
             &mut out,
             false,
+            1.0,
             too_long,
             Matrix::row_major(&[1.0; 12], 6, 2),
         );

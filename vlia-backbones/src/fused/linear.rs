@@ -18,6 +18,7 @@ use burn::nn::Linear;
 use burn::prelude::*;
 
 use super::gemm::{Matrix, matmul_into};
+use super::matmul::with_matrices;
 use super::{FlexTensor, Route, route};
 
 type AutodiffTensor = burn::backend::tensor::FloatTensor<Autodiff<Flex>>;
@@ -52,30 +53,9 @@ pub fn linear<const D: usize>(layer: &Linear, x: Tensor<D>) -> Tensor<D> {
     }
 }
 
-/// A 2-D flex tensor as a strided matrix, `None` for layouts gemm cannot read in place
-/// (negative strides).
-fn strided(t: &FlexTensor) -> Option<Matrix<'_>> {
-    let layout = t.layout();
-    let (shape, strides) = (layout.shape(), layout.strides());
-    let (row_stride, col_stride) = (
-        usize::try_from(strides[0]).ok()?,
-        usize::try_from(strides[1]).ok()?,
-    );
-    Some(Matrix {
-        data: &t.storage::<f32>()[layout.start_offset()..],
-        rows: shape[0],
-        cols: shape[1],
-        row_stride,
-        col_stride,
-    })
-}
-
-/// `f` of the weight as a matrix, copying it first only if gemm cannot read it in place.
+/// `f` of the weight as a matrix, read in place where gemm can.
 fn with_weight<R>(weight: &FlexTensor, f: impl FnOnce(Matrix) -> R) -> R {
-    match strided(weight) {
-        Some(matrix) => f(matrix),
-        None => f(strided(&weight.to_contiguous()).expect("contiguous")),
-    }
+    with_matrices(weight, |matrices| f(matrices[0]))
 }
 
 /// Number of rows of `x` seen as `[rows, last]`.
@@ -93,7 +73,7 @@ fn forward(x: &FlexTensor, weight: &FlexTensor, bias: Option<&FlexTensor>) -> Fl
         None => vec![0.0; rows * d_output],
     };
     let x = Matrix::row_major(x.storage(), rows, d_input);
-    with_weight(weight, |w| matmul_into(&mut out, bias.is_some(), x, w));
+    with_weight(weight, |w| matmul_into(&mut out, bias.is_some(), 1.0, x, w));
     let mut out_shape = shape;
     *out_shape.last_mut().expect("rank >= 1") = d_output;
     FlexTensor::from_data(TensorData::new(out, out_shape))
@@ -126,7 +106,9 @@ impl<const N: usize> Backward<Flex, N> for LinearNode {
         if let Some(node) = parents.next().flatten() {
             let weight = state.weight.as_ref().expect("saved for a tracked input");
             let mut dx = vec![0.0; rows * d_input];
-            with_weight(weight, |w| matmul_into(&mut dx, false, dy, w.transposed()));
+            with_weight(weight, |w| {
+                matmul_into(&mut dx, false, 1.0, dy, w.transposed())
+            });
             let dx = FlexTensor::from_data(TensorData::new(dx, state.x_shape.clone()));
             grads.register::<Flex>(node.id, dx);
         }
@@ -134,7 +116,7 @@ impl<const N: usize> Backward<Flex, N> for LinearNode {
             let x = state.x.as_ref().expect("saved for a tracked weight");
             let x = Matrix::row_major(x.storage(), rows, d_input);
             let mut dw = vec![0.0; d_input * d_output];
-            matmul_into(&mut dw, false, x.transposed(), dy);
+            matmul_into(&mut dw, false, 1.0, x.transposed(), dy);
             let dw = FlexTensor::from_data(TensorData::new(dw, [d_input, d_output]));
             grads.register::<Flex>(node.id, dw);
         }

@@ -28,6 +28,7 @@ pub mod gelu;
 mod gemm;
 pub mod layer_norm;
 pub mod linear;
+pub mod matmul;
 pub mod rms;
 pub mod rotary;
 pub mod softmax;

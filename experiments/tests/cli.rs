@@ -296,7 +296,6 @@ fn a_paligemma_folder_of_other_sizes_is_refused_before_training() {
         !dir.join("runs/smoke/checkpoints/step_0000010.safetensors")
             .exists()
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The f32 values of tensor `name` of a safetensors file.
@@ -409,7 +408,6 @@ robot_demos = 3
             "intention class {class} is not vocabulary row {row}"
         );
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -529,7 +527,6 @@ robot_demos = 3
         "{}",
         text(&out.stderr)
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -596,7 +593,6 @@ robot_demos = 3
             "model.paligemma_with_expert.paligemma.lm_head.weight"
         )
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -670,7 +666,6 @@ fn train_then_eval_the_smoke_config() {
     let (second, log) = curves(&dir);
     assert_eq!(log.matches("evaluating step").count(), 0, "{log}");
     assert_eq!(first, second);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A checkpoint trained on human data alone (the ablation's shared pre-training) has no
@@ -711,5 +706,4 @@ fn eval_of_a_pretraining_checkpoint_gives_the_human_metrics() {
     assert!(json["counterfactual"].is_null());
     let reason = json["robot_skipped"].as_str().unwrap();
     assert!(reason.contains("`aloha`"), "{reason}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

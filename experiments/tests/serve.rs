@@ -22,10 +22,11 @@ const MICRO_MODEL_SIZE: &str = include_str!("fixtures/micro_model_size.toml");
 const HORIZON: usize = 8;
 const ALOHA_STATE: usize = 14;
 
-/// A micro checkpoint trained by the binary, once per test process.
+/// A micro checkpoint trained by the binary, once per test process (its folder lives in
+/// the static, so it outlasts every test and is left behind).
 fn checkpoint() -> &'static Path {
-    static CHECKPOINT: OnceLock<PathBuf> = OnceLock::new();
-    CHECKPOINT.get_or_init(|| {
+    static CHECKPOINT: OnceLock<(common::ScratchDir, PathBuf)> = OnceLock::new();
+    let (_, checkpoint) = CHECKPOINT.get_or_init(|| {
         let dir = common::fresh_dir("serve");
         common::train(
             &dir,
@@ -55,8 +56,10 @@ robot_demos = 2
                 dir.display()
             ),
         );
-        dir.join("serve/checkpoints/step_0000008.safetensors")
-    })
+        let checkpoint = dir.join("serve/checkpoints/step_0000008.safetensors");
+        (dir, checkpoint)
+    });
+    checkpoint
 }
 
 fn server() -> RunningServer {

@@ -93,5 +93,4 @@ robot_demos = 100
         100.0 * share,
         100.0 * threshold
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -11,6 +11,19 @@ pub struct Image {
 }
 
 impl Image {
+    /// A 1 x 1 black image: the `image` of a sample from
+    /// [`SampleSource::sample_without_image`](crate::sample_source::SampleSource::sample_without_image),
+    /// which is not the frame.
+    pub fn placeholder() -> Self {
+        Image {
+            size: ImageSize {
+                width: 1,
+                height: 1,
+            },
+            data: vec![0; 3],
+        }
+    }
+
     /// Wraps `data`, which must hold exactly `width * height * 3` bytes.
     pub fn new(size: ImageSize, data: Vec<u8>) -> Result<Self> {
         let expected = size.width as usize * size.height as usize * 3;

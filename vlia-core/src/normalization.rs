@@ -218,7 +218,7 @@ impl DatasetStats {
         for source in sources.iter_mut() {
             for (episode, n) in source.episode_lengths().into_iter().enumerate() {
                 for t in (0..n).step_by(stride.max(1)) {
-                    let mut sample = source.sample(episode, t, horizon)?;
+                    let mut sample = source.sample_without_image(episode, t, horizon)?;
                     prepare(&mut sample);
                     let (state, action) =
                         builders

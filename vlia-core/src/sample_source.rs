@@ -21,6 +21,19 @@ pub trait SampleSource: Send + Debug {
     /// (past the episode's end, padded as the embodiment pads).
     fn sample(&mut self, episode: usize, frame: usize, horizon: usize) -> Result<Sample>;
 
+    /// [`SampleSource::sample`] for a pass that reads only the state, the actions and
+    /// their masks (the normalisation statistics). A source that renders or decodes its
+    /// images skips that here, and the sample's `image` is [`crate::Image::placeholder`],
+    /// not the frame; by default this is the full sample.
+    fn sample_without_image(
+        &mut self,
+        episode: usize,
+        frame: usize,
+        horizon: usize,
+    ) -> Result<Sample> {
+        self.sample(episode, frame, horizon)
+    }
+
     /// Whether the frame is an *intention frame*: the eyes already on the named object,
     /// the hand not yet moving. `false` where the source cannot tell (no gaze, no timing).
     fn is_intention_frame(&self, _episode: usize, _frame: usize) -> bool {

@@ -30,8 +30,8 @@ use vlia_core::gaze_filter::{GazeFilterConfig, GazeSample, gaze_mask};
 use vlia_core::gaze_resample::resample_gaze;
 use vlia_core::sample_source::SampleSource;
 use vlia_core::{
-    ActionMask, CoreError, GazeLabel, GazePoint, Hand, HandMask, HandPose, ImageSize, Sample,
-    UNIFIED_DIM, UnifiedVector,
+    ActionMask, CoreError, GazeLabel, GazePoint, Hand, HandMask, HandPose, Image, ImageSize,
+    Sample, UNIFIED_DIM, UnifiedVector,
 };
 
 use crate::error::{DataError, Result};
@@ -148,6 +148,22 @@ impl SampleSource for GazeVlaClipSource {
         frame: usize,
         horizon: usize,
     ) -> vlia_core::Result<Sample> {
+        let mut sample = self.sample_without_image(episode, frame, horizon)?;
+        sample.image = decode_image(&self.clips[episode].jpegs[frame]).map_err(|m| {
+            CoreError::invalid(format!(
+                "{}: images[{frame}]: {m}",
+                self.files[episode].display()
+            ))
+        })?;
+        Ok(sample)
+    }
+
+    fn sample_without_image(
+        &mut self,
+        episode: usize,
+        frame: usize,
+        horizon: usize,
+    ) -> vlia_core::Result<Sample> {
         let clip = self.clips.get(episode).ok_or_else(|| {
             CoreError::invalid(format!("{} has no clip {episode}", self.describe()))
         })?;
@@ -159,15 +175,9 @@ impl SampleSource for GazeVlaClipSource {
                 last + 1
             )));
         }
-        let image = decode_image(&clip.jpegs[frame]).map_err(|m| {
-            CoreError::invalid(format!(
-                "{}: images[{frame}]: {m}",
-                self.files[episode].display()
-            ))
-        })?;
         let steps = ChunkSteps::new(frame + 1, horizon, last);
         Ok(Sample {
-            image,
+            image: Image::placeholder(),
             instruction: clip.instruction.clone(),
             embodiment: self.embodiment.clone(),
             state: clip.unified[frame],

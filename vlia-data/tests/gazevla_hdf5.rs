@@ -97,6 +97,10 @@ fn clips_convert_as_numpy_computes_them() {
         for t in 0..n {
             let s = source.sample(episode, t, 3).unwrap();
             let at = format!("clip {episode}, frame {t}");
+            // The statistics' sample is the same but for the frame, which it never decodes.
+            let mut without = source.sample_without_image(episode, t, 3).unwrap();
+            without.image = s.image.clone();
+            assert_eq!(without, s, "sample_without_image, {at}");
             assert_eq!(s.instruction, e.text);
             assert_eq!(s.embodiment, vlia_embodiments::human_hands::NAME);
             close(&s.state, &e.unified[t], &format!("{at}: state"));

@@ -50,6 +50,13 @@ fn check(name: &str, size: usize, tolerance: u8) {
     for (ep, &len) in LENGTHS.iter().enumerate() {
         for frame in 0..len {
             let s = source.sample(ep, frame, 4).unwrap();
+            // The statistics' sample is the same but for the frame, which it never decodes.
+            let mut without = source.sample_without_image(ep, frame, 4).unwrap();
+            without.image = s.image.clone();
+            assert_eq!(
+                without, s,
+                "sample_without_image, episode {ep}, frame {frame}"
+            );
             assert_eq!(s.instruction, TASKS[ep]);
             assert_eq!(&s.state[..14], state(ep, frame).as_slice());
             assert!(s.state[14..].iter().all(|&v| v == 0.0), "zero padding");

@@ -589,11 +589,23 @@ impl HumanClip {
         unified: &[UnifiedVector],
         renderer: &mut Renderer,
     ) -> Result<Sample> {
+        let mut sample = self.sample_without_image(t, horizon, unified)?;
+        sample.image = self.render(t, renderer);
+        Ok(sample)
+    }
+
+    /// [`HumanClip::sample`] without rendering: its image is [`Image::placeholder`].
+    pub fn sample_without_image(
+        &self,
+        t: usize,
+        horizon: usize,
+        unified: &[UnifiedVector],
+    ) -> Result<Sample> {
         let last = self.frames.len() - 1;
         let t = t.min(last);
         let steps = ChunkSteps::new(t + 1, horizon, last);
         Ok(Sample {
-            image: self.render(t, renderer),
+            image: Image::placeholder(),
             instruction: self.scene.instruction.clone(),
             embodiment: vlia_embodiments::human_hands::NAME.to_string(),
             state: unified[t],

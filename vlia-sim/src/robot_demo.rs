@@ -117,6 +117,18 @@ impl RobotDemo {
         renderer: &mut Renderer,
         aloha: &Aloha,
     ) -> Result<Sample> {
+        let mut sample = self.sample_without_image(t, horizon, embodiment)?;
+        sample.image = self.render(t, renderer, aloha);
+        Ok(sample)
+    }
+
+    /// [`RobotDemo::sample`] without rendering: its image is [`Image::placeholder`].
+    pub fn sample_without_image(
+        &self,
+        t: usize,
+        horizon: usize,
+        embodiment: &dyn Embodiment,
+    ) -> Result<Sample> {
         let last = self.frames.len() - 1;
         let frame = &self.frames[t.min(last)];
         let steps = ChunkSteps::new(t.min(last), horizon, last);
@@ -126,7 +138,7 @@ impl RobotDemo {
             .map(|&f| embodiment.to_unified(&self.frames[f].command))
             .collect::<Result<Vec<_>>>()?;
         Ok(Sample {
-            image: self.render(t, renderer, aloha),
+            image: Image::placeholder(),
             instruction: self.scene.instruction.clone(),
             embodiment: embodiment.name().to_string(),
             state: embodiment.to_unified(&frame.state)?,

@@ -22,6 +22,16 @@ pub struct HumanClipSource {
     renderer: Renderer,
 }
 
+impl HumanClipSource {
+    /// Clip `episode` of `clips` (`self.clips`: borrowing that field alone leaves the
+    /// renderer free).
+    fn clip<'a>(&self, clips: &'a [PreparedClip], episode: usize) -> Result<&'a PreparedClip> {
+        clips
+            .get(episode)
+            .ok_or_else(|| CoreError::invalid(format!("{} has no clip {episode}", self.describe())))
+    }
+}
+
 impl SampleSource for HumanClipSource {
     fn describe(&self) -> String {
         format!("GazeWorld {} ({} clips)", self.what, self.clips.len())
@@ -32,11 +42,19 @@ impl SampleSource for HumanClipSource {
     }
 
     fn sample(&mut self, episode: usize, frame: usize, horizon: usize) -> Result<Sample> {
-        let c = self.clips.get(episode).ok_or_else(|| {
-            CoreError::invalid(format!("{} has no clip {episode}", self.describe()))
-        })?;
+        let c = self.clip(&self.clips, episode)?;
         c.clip
             .sample(frame, horizon, &c.unified, &mut self.renderer)
+    }
+
+    fn sample_without_image(
+        &mut self,
+        episode: usize,
+        frame: usize,
+        horizon: usize,
+    ) -> Result<Sample> {
+        let c = self.clip(&self.clips, episode)?;
+        c.clip.sample_without_image(frame, horizon, &c.unified)
     }
 
     fn is_intention_frame(&self, episode: usize, frame: usize) -> bool {
@@ -56,6 +74,16 @@ pub struct RobotDemoSource {
     layout: Arc<dyn Embodiment>,
 }
 
+impl RobotDemoSource {
+    /// Demo `episode` of `demos` (`self.demos`: borrowing that field alone leaves the
+    /// renderer free).
+    fn demo<'a>(&self, demos: &'a [RobotDemo], episode: usize) -> Result<&'a RobotDemo> {
+        demos
+            .get(episode)
+            .ok_or_else(|| CoreError::invalid(format!("{} has no demo {episode}", self.describe())))
+    }
+}
+
 impl SampleSource for RobotDemoSource {
     fn describe(&self) -> String {
         format!("GazeWorld robot demonstrations ({})", self.demos.len())
@@ -66,9 +94,7 @@ impl SampleSource for RobotDemoSource {
     }
 
     fn sample(&mut self, episode: usize, frame: usize, horizon: usize) -> Result<Sample> {
-        let demo = self.demos.get(episode).ok_or_else(|| {
-            CoreError::invalid(format!("{} has no demo {episode}", self.describe()))
-        })?;
+        let demo = self.demo(&self.demos, episode)?;
         demo.sample(
             frame,
             horizon,
@@ -76,6 +102,16 @@ impl SampleSource for RobotDemoSource {
             &mut self.renderer,
             &self.aloha,
         )
+    }
+
+    fn sample_without_image(
+        &mut self,
+        episode: usize,
+        frame: usize,
+        horizon: usize,
+    ) -> Result<Sample> {
+        self.demo(&self.demos, episode)?
+            .sample_without_image(frame, horizon, self.layout.as_ref())
     }
 
     fn oracle_intention(&self, episode: usize, frame: usize) -> Option<GazePoint> {

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use vlia_core::config::WorldConfig;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::sample_source::SampleSource;
-use vlia_core::{Embodiment, LayoutKind};
+use vlia_core::{Embodiment, Image, LayoutKind, Sample};
 use vlia_embodiments::aloha::Aloha;
 use vlia_sim::human_demo::ClipPhase;
 use vlia_sim::world::{GazeWorld, Source};
@@ -52,6 +52,34 @@ fn statistics_count_only_real_dimensions() {
     // Wrist positions are metres in front of the camera.
     let z = human.action.mean[2].max(human.action.mean[24 + 2]);
     assert!(z > 0.2 && z < 1.0, "{z}");
+}
+
+/// The statistics' samples are the training samples but for the frame, which is never
+/// rendered for them (most of a run's start-up time before).
+#[test]
+fn samples_without_images_are_the_samples_but_for_the_frame() {
+    let mut sources = small_world().into_sources(Arc::new(Aloha::new(LayoutKind::ZeroPad)));
+    for source in [
+        sources.posttrain_human.as_mut(),
+        sources.robot.as_mut(),
+        sources.pretrain_human.as_mut(),
+    ] {
+        for (episode, frames) in source.episode_lengths().into_iter().enumerate() {
+            for t in (0..frames).step_by(7) {
+                let full = source.sample(episode, t, 8).unwrap();
+                let without = source.sample_without_image(episode, t, 8).unwrap();
+                assert_eq!(without.image, Image::placeholder());
+                assert_ne!(full.image, without.image, "{}", source.describe());
+                assert_eq!(
+                    Sample {
+                        image: full.image.clone(),
+                        ..without
+                    },
+                    full
+                );
+            }
+        }
+    }
 }
 
 #[test]

@@ -3,12 +3,38 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-/// An empty folder of this test process under the system's temporary folder.
-pub fn fresh_dir(tag: &str) -> PathBuf {
+/// An empty folder of this test process under the system's temporary folder, removed
+/// when the test ends well (kept after a failure, to look at).
+pub fn fresh_dir(tag: &str) -> ScratchDir {
     let dir = std::env::temp_dir().join(format!("vlia-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir
+    ScratchDir(dir)
+}
+
+/// A test's scratch folder (see [`fresh_dir`]).
+pub struct ScratchDir(PathBuf);
+
+impl std::ops::Deref for ScratchDir {
+    type Target = Path;
+
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for ScratchDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 /// Writes `config` to `dir/<name>.toml` and trains it with the `vlia` binary.

@@ -14,7 +14,9 @@ use std::sync::Arc;
 use vlia_core::action_chunk::ChunkSteps;
 use vlia_core::data_sources::{DatasetSourceConfig, GazeOrder};
 use vlia_core::sample_source::SampleSource;
-use vlia_core::{CoreError, Embodiment, GazeLabel, HandMask, ImageSize, Sample, UnifiedVector};
+use vlia_core::{
+    CoreError, Embodiment, GazeLabel, HandMask, Image, ImageSize, Sample, UnifiedVector,
+};
 
 use super::camera::Camera;
 use super::dataset::LeRobotDataset;
@@ -237,16 +239,26 @@ impl SampleSource for LeRobotSource {
         frame: usize,
         horizon: usize,
     ) -> vlia_core::Result<Sample> {
+        let mut sample = self.sample_without_image(episode, frame, horizon)?;
+        sample.image = self.camera.frame(episode, frame)?;
+        Ok(sample)
+    }
+
+    fn sample_without_image(
+        &mut self,
+        episode: usize,
+        frame: usize,
+        horizon: usize,
+    ) -> vlia_core::Result<Sample> {
         let row = self.row(episode, frame)?;
         let last = self.episodes[episode].first_row + self.episodes[episode].length - 1;
         let steps = ChunkSteps::new(row, horizon, last);
-        let image = self.camera.frame(episode, frame)?;
         let hands = |r: usize| match &self.hands {
             Some(h) => h[r],
             None => self.embodiment.hand_mask(),
         };
         Ok(Sample {
-            image,
+            image: Image::placeholder(),
             instruction: self.tasks[self.task_of_row[row]].clone(),
             embodiment: self.embodiment.name().to_string(),
             state: self.state[row],

@@ -11,6 +11,7 @@ use burn::prelude::*;
 use crate::attention::{attend, merge_heads, split_heads};
 use crate::fused::layer_norm::layer_norm;
 use crate::fused::linear::linear;
+use crate::fused::matmul::scaled_matmul;
 
 /// Sizes of a SigLIP vision tower.
 #[derive(Config, Debug, PartialEq)]
@@ -156,17 +157,97 @@ impl Siglip {
         Ok(())
     }
 
+    /// The patch-embedding convolution, whose stride is its kernel, as what it is: each
+    /// non-overlapping `p x p` patch (channel-major, as the kernel is laid out) times the
+    /// kernel seen as a `[3 p p, width]` matrix, through the fused product (flex ran the
+    /// convolution as a general 3-D one: 3.6% of a `tiny64` training step, perf, session
+    /// 18). Images whose side is not a multiple of `p` take the convolution, which drops
+    /// the border as before.
+    ///
+    /// # Shapes
+    /// - pixels: `[batch, 3, h, w]` -> `[batch, patches, width]`
+    fn embed_patches(&self, pixels: Tensor<4>) -> Tensor<3> {
+        let weight = self.patch_embedding.weight.val();
+        let [width, channels, p, _] = weight.dims();
+        let [b, c, h, w] = pixels.dims();
+        if c != channels || h % p != 0 || w % p != 0 {
+            let patches = self.patch_embedding.forward(pixels); // [b, width, h', w']
+            let [b, width, ph, pw] = patches.dims();
+            return patches.reshape([b, width, ph * pw]).swap_dims(1, 2);
+        }
+        let (ph, pw, depth) = (h / p, w / p, c * p * p);
+        let patches = pixels
+            .reshape([b, c, ph, p, pw, p])
+            .permute([0, 2, 4, 1, 3, 5])
+            .reshape([1, b * ph * pw, depth]);
+        let kernel = weight.reshape([1, width, depth]).swap_dims(1, 2);
+        let x = scaled_matmul(patches, kernel, 1.0).reshape([b, ph * pw, width]);
+        match &self.patch_embedding.bias {
+            Some(bias) => x + bias.val().reshape([1, 1, width]),
+            None => x,
+        }
+    }
+
     /// # Shapes
     /// - pixels: `[batch, 3, image_size, image_size]` in [-1, 1]
     /// - output: `[batch, patches, width]`
     pub fn forward(&self, pixels: Tensor<4>) -> Tensor<3> {
-        let patches = self.patch_embedding.forward(pixels); // [b, w, h', w']
-        let [b, w, ph, pw] = patches.dims();
-        let mut x = patches.reshape([b, w, ph * pw]).swap_dims(1, 2)
-            + self.position_embedding.val().unsqueeze_dim(0);
+        let mut x = self.embed_patches(pixels) + self.position_embedding.val().unsqueeze_dim(0);
         for layer in &self.layers {
             x = layer.forward(x);
         }
         layer_norm(&self.post_layernorm, self.layer_norm_eps, x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_util::max_abs_difference;
+    use burn::tensor::Distribution;
+
+    /// The patches-times-kernel product against Burn's convolution: output, and the
+    /// gradients of the pixels, the kernel and the bias.
+    #[test]
+    fn patch_embedding_matches_the_convolution() {
+        let device = Device::flex().autodiff();
+        let tower = SiglipConfig::new(16, 4, 12, 1, 24, 2).init(&device);
+        let pixels = Tensor::<4>::random([2, 3, 16, 16], Distribution::Uniform(-1.0, 1.0), &device);
+        let w = Tensor::<3>::random([2, 16, 12], Distribution::Normal(0.0, 1.0), &device);
+        let run = |f: &dyn Fn(Tensor<4>) -> Tensor<3>| {
+            let pixels = pixels.clone().require_grad();
+            let y = f(pixels.clone());
+            let grads = (y.clone() * w.clone()).sum().backward();
+            let conv = &tower.patch_embedding;
+            let flat = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
+            [
+                y.into_data().try_to_vec::<f32>().unwrap(),
+                flat(pixels.grad(&grads).unwrap()),
+                flat(conv.weight.val().grad(&grads).unwrap()),
+                conv.bias
+                    .as_ref()
+                    .unwrap()
+                    .val()
+                    .grad(&grads)
+                    .unwrap()
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .unwrap(),
+            ]
+        };
+        let ours = run(&|p| tower.embed_patches(p));
+        let convolution = run(&|p| {
+            let patches = tower.patch_embedding.forward(p);
+            let [b, width, ph, pw] = patches.dims();
+            patches.reshape([b, width, ph * pw]).swap_dims(1, 2)
+        });
+        for (name, (a, b)) in ["y", "d pixels", "d kernel", "d bias"]
+            .iter()
+            .zip(ours.iter().zip(&convolution))
+        {
+            let error = max_abs_difference(a, b);
+            println!("{name}: max |difference| {error:e}");
+            assert!(error < 1e-5, "{name} differs by {error}");
+        }
     }
 }

@@ -171,9 +171,7 @@ impl Siglip {
         let [width, channels, p, _] = weight.dims();
         let [b, c, h, w] = pixels.dims();
         if c != channels || h % p != 0 || w % p != 0 {
-            let patches = self.patch_embedding.forward(pixels); // [b, width, h', w']
-            let [b, width, ph, pw] = patches.dims();
-            return patches.reshape([b, width, ph * pw]).swap_dims(1, 2);
+            return self.convolve_patches(pixels);
         }
         let (ph, pw, depth) = (h / p, w / p, c * p * p);
         let patches = pixels
@@ -186,6 +184,13 @@ impl Siglip {
             Some(bias) => x + bias.val().reshape([1, 1, width]),
             None => x,
         }
+    }
+
+    /// The patch embedding by Burn's convolution (same shapes as [`Self::embed_patches`]).
+    fn convolve_patches(&self, pixels: Tensor<4>) -> Tensor<3> {
+        let patches = self.patch_embedding.forward(pixels); // [b, width, h', w']
+        let [b, width, ph, pw] = patches.dims();
+        patches.reshape([b, width, ph * pw]).swap_dims(1, 2)
     }
 
     /// # Shapes
@@ -236,11 +241,7 @@ mod tests {
             ]
         };
         let ours = run(&|p| tower.embed_patches(p));
-        let convolution = run(&|p| {
-            let patches = tower.patch_embedding.forward(p);
-            let [b, width, ph, pw] = patches.dims();
-            patches.reshape([b, width, ph * pw]).swap_dims(1, 2)
-        });
+        let convolution = run(&|p| tower.convolve_patches(p));
         for (name, (a, b)) in ["y", "d pixels", "d kernel", "d bias"]
             .iter()
             .zip(ours.iter().zip(&convolution))

@@ -24,11 +24,12 @@ type AutodiffTensor = burn::backend::tensor::FloatTensor<Autodiff<Flex>>;
 /// (see [`super`]); anything else (broadcast batches, other backends) is Burn's matmul.
 pub fn scaled_matmul<const D: usize>(lhs: Tensor<D>, rhs: Tensor<D>, scale: f32) -> Tensor<D> {
     let (lhs_dims, rhs_dims) = (lhs.dims(), rhs.dims());
+    let lhs_route = route(&lhs);
     let fusable = D >= 2
-        && route(&lhs) == route(&rhs)
+        && lhs_route == route(&rhs)
         && lhs_dims[..D - 2] == rhs_dims[..D - 2]
         && lhs_dims[D - 1] == rhs_dims[D - 2];
-    match route(&lhs) {
+    match lhs_route {
         Route::FusedAutodiff if fusable => {
             let lhs = lhs.try_into_primitive::<Autodiff<Flex>>().expect("routed");
             let rhs = rhs.try_into_primitive::<Autodiff<Flex>>().expect("routed");
@@ -67,6 +68,8 @@ pub(super) fn matrices(t: &FlexTensor) -> Option<Vec<Matrix<'_>>> {
     Some(
         offsets
             .map(|offset| Matrix {
+                // Clamped so that slicing cannot panic; `matmul_into` refuses a matrix
+                // that then reaches outside its slice.
                 data: &data[offset.min(data.len())..],
                 rows: shape[rank - 2],
                 cols: shape[rank - 1],

@@ -10,7 +10,9 @@
 //! `-- --reference torch_1t.json` (repeatable) reads the figures of the PyTorch reference
 //! (`benches/reference/model_reference.py --json`) and prints each Rust figure's ratio to
 //! them (Rust / PyTorch: below 1 is faster); `-- --json PATH` writes this run's figures in
-//! the same layout.
+//! the same layout. `-- --reps N` times N repetitions of each step instead of the default
+//! (10; 3 for `small`'s training steps); training steps also print their fastest
+//! repetition, steadier than the median when other work shares the machine.
 
 use std::time::{Duration, Instant};
 
@@ -135,12 +137,13 @@ impl Reference {
     }
 }
 
-/// Prints `ours` against every reference that has the figure at `path`.
-fn compare(references: &[Reference], path: &[&str], ours: f64) {
+/// Prints `ours` against every reference that has the figure at `path`; `what` names
+/// the statistic where it is not the median.
+fn compare(references: &[Reference], path: &[&str], ours: f64, what: &str) {
     for r in references {
         if let Some(theirs) = r.figure(path) {
             println!(
-                "        vs {}: {theirs:.1} ms, ratio {:.2}",
+                "        vs {}{what}: {theirs:.1} ms, ratio {:.2}",
                 r.label,
                 ours / theirs
             );
@@ -156,21 +159,25 @@ fn values_of(args: &[String], name: &str) -> Vec<String> {
         .collect()
 }
 
-/// Median training-step times at batch 8 and 32, printed and compared.
+/// Median and fastest training-step times at batch 8 and 32, printed and compared.
 fn time_training(
     preset: &str,
     cfg: &VliaConfig,
     image: usize,
+    reps: Option<usize>,
     references: &[Reference],
-) -> serde_json::Map<String, serde_json::Value> {
+) -> (
+    serde_json::Map<String, serde_json::Value>,
+    serde_json::Map<String, serde_json::Value>,
+) {
     let device = Device::flex().autodiff();
     let mut model: Vlia = cfg.init(&device).expect("compatible preset");
     let mut optim = AdamWConfig::new().with_weight_decay(0.0).init();
-    let mut train_ms = serde_json::Map::new();
+    let (mut train_ms, mut train_fastest_ms) = (serde_json::Map::new(), serde_json::Map::new());
     for b in [8usize, 32] {
         let (inputs, targets) = batch(b, image, &device);
         let mut rng = StdRng::seed_from_u64(1);
-        let reps = if preset == "small" { 3 } else { 10 };
+        let reps = reps.unwrap_or(if preset == "small" { 3 } else { 10 });
         let mut times = Vec::new();
         for i in 0..=reps {
             let start = Instant::now();
@@ -182,12 +189,16 @@ fn time_training(
                 times.push(ms(start.elapsed())); // the first step warms up
             }
         }
+        let fastest = times.iter().copied().fold(f64::INFINITY, f64::min);
         let step = median(times);
-        println!("{preset:>5} train step, batch {b:>2}: {step:>9.1} ms");
-        compare(references, &[preset, "train_ms", &b.to_string()], step);
+        println!("{preset:>5} train step, batch {b:>2}: {step:>9.1} ms (fastest {fastest:.1})");
+        compare(references, &[preset, "train_ms", &b.to_string()], step, "");
+        let path = [preset, "train_fastest_ms", &b.to_string()];
+        compare(references, &path, fastest, ", fastest");
         train_ms.insert(b.to_string(), step.into());
+        train_fastest_ms.insert(b.to_string(), fastest.into());
     }
-    train_ms
+    (train_ms, train_fastest_ms)
 }
 
 fn main() {
@@ -208,6 +219,14 @@ fn main() {
         }
     };
     let json_out = values_of(&args, "--json").pop();
+    let reps = match values_of(&args, "--reps").pop().map(|n| n.parse::<usize>()) {
+        None => None,
+        Some(Ok(n)) if n > 0 => Some(n),
+        Some(_) => {
+            eprintln!("error: --reps takes a positive whole number of repetitions");
+            std::process::exit(2);
+        }
+    };
     let mut results = serde_json::Map::new();
     println!("VLIA model benchmark, Burn flex CPU backend, median of timed repetitions");
     let presets = match only.as_deref() {
@@ -224,8 +243,9 @@ fn main() {
             println!("{preset}: {} parameters", model.num_params());
             model
         } else {
-            let train_ms = time_training(preset, &cfg, image, &references);
+            let (train_ms, fastest) = time_training(preset, &cfg, image, reps, &references);
             entry.insert("train_ms".into(), train_ms.into());
+            entry.insert("train_fastest_ms".into(), fastest.into());
             cfg.init(&Device::flex()).expect("compatible preset")
         };
         let device = Device::flex();
@@ -234,7 +254,7 @@ fn main() {
         let (mut total, mut prefix, mut intention, mut expert) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         // The first call warms up; the real size's calls take seconds each.
-        let reps = if preset == REAL_SIZE { 2 } else { 10 };
+        let reps = reps.unwrap_or(if preset == REAL_SIZE { 2 } else { 10 });
         for i in 0..=reps {
             let noise = normal_tensor(&mut rng, [1, HORIZON, 48], &device);
             let start = Instant::now();
@@ -264,7 +284,12 @@ fn main() {
             "{preset:>5} inference (CoT + 10 Euler steps, batch 1): {:>7.1} ms = prefix {:.1} + intention {:.1} + expert {:.1}",
             parts[0].1, parts[1].1, parts[2].1, parts[3].1
         );
-        compare(&references, &[preset, "inference_ms", "total"], parts[0].1);
+        compare(
+            &references,
+            &[preset, "inference_ms", "total"],
+            parts[0].1,
+            "",
+        );
         let inference: serde_json::Map<String, serde_json::Value> = parts
             .iter()
             .map(|(k, v)| (k.to_string(), (*v).into()))

@@ -5,19 +5,19 @@
 
 use burn::prelude::*;
 
-use super::{FusedUnary, Saved, apply};
+use super::{FusedUnary, Saved, apply, lanes};
 use crate::activation::{CUBIC, TWO_SQRT_2_OVER_PI, gelu_tanh_composed};
 
 #[derive(Clone, Copy, Debug)]
 struct GeluTanh;
 
 /// `s = sigmoid(2u)` at `x`.
-#[inline]
+#[inline(always)]
 fn gate(x: f32) -> f32 {
     let k = TWO_SQRT_2_OVER_PI as f32;
     let u2 = x * (k + (k * CUBIC as f32) * x * x);
     // exp overflows to +inf for very negative u2, which gives s = 0, the limit.
-    1.0 / (1.0 + (-u2).exp())
+    1.0 / (1.0 + lanes::exp(-u2))
 }
 
 impl FusedUnary for GeluTanh {
@@ -27,22 +27,38 @@ impl FusedUnary for GeluTanh {
         shape.iter().product()
     }
 
-    fn forward(&self, _row: usize, x: &[f32], out: &mut Vec<f32>) {
-        out.extend(x.iter().map(|&x| x * gate(x)));
+    #[inline(always)]
+    fn forward(&self, _row: usize, x: &[f32], out: &mut [f32]) {
+        lanes::map_into(out, x, |x| x * gate(x));
     }
 
-    fn backward(&self, _row: usize, x: &[f32], grad: &[f32], out: &mut Vec<f32>) {
+    #[inline(always)]
+    fn backward(&self, _row: usize, x: &[f32], grad: &[f32], out: &mut [f32]) {
         let k = TWO_SQRT_2_OVER_PI as f32;
         let k3 = 3.0 * k * CUBIC as f32;
-        out.extend(x.iter().zip(grad).map(|(&x, &g)| {
+        lanes::map_pairs_into(out, x, grad, |x, g| {
             let s = gate(x);
             let du2 = k + k3 * x * x;
             g * (s + x * s * (1.0 - s) * du2)
-        }));
+        });
     }
 }
 
 /// Tanh-approximate GELU, elementwise (fused on flex, see [`super`]).
 pub fn gelu_tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     apply(GeluTanh, x, gelu_tanh_composed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{assert_dispatch_matches_baseline, spread_values};
+    use super::*;
+
+    /// Values and gradients against an f64 reference are tested in `crate::activation`.
+    #[test]
+    fn the_avx2_build_gives_the_baseline_bits() {
+        let x = spread_values(1003, 12.0);
+        let grad = spread_values(1003, 2.0);
+        assert_dispatch_matches_baseline(&GeluTanh, &x, &grad, 1003);
+    }
 }

@@ -7,7 +7,7 @@
 use burn::nn::LayerNorm;
 use burn::prelude::*;
 
-use super::{FusedUnary, Route, Saved, apply, route};
+use super::{FusedUnary, Route, Saved, apply, lanes, route};
 
 #[derive(Clone, Copy, Debug)]
 struct LayerNormalize {
@@ -16,11 +16,11 @@ struct LayerNormalize {
 
 impl LayerNormalize {
     /// Mean and `1 / sqrt(var + eps)` of one row.
-    #[inline]
+    #[inline(always)]
     fn moments(&self, x: &[f32]) -> (f32, f32) {
         let n = x.len() as f32;
-        let mean = x.iter().sum::<f32>() / n;
-        let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / n;
+        let mean = lanes::sum(x) / n;
+        let var = lanes::sum_of(x, |v| (v - mean) * (v - mean)) / n;
         (mean, 1.0 / (var + self.epsilon).sqrt())
     }
 }
@@ -32,26 +32,21 @@ impl FusedUnary for LayerNormalize {
         shape.last().copied().unwrap_or(1)
     }
 
-    fn forward(&self, _row: usize, x: &[f32], out: &mut Vec<f32>) {
+    #[inline(always)]
+    fn forward(&self, _row: usize, x: &[f32], out: &mut [f32]) {
         let (mean, r) = self.moments(x);
-        out.extend(x.iter().map(|v| (v - mean) * r));
+        lanes::map_into(out, x, |v| (v - mean) * r);
     }
 
-    fn backward(&self, _row: usize, x: &[f32], grad: &[f32], out: &mut Vec<f32>) {
+    #[inline(always)]
+    fn backward(&self, _row: usize, x: &[f32], grad: &[f32], out: &mut [f32]) {
         let (mean, r) = self.moments(x);
         let n = x.len() as f32;
-        let grad_mean = grad.iter().sum::<f32>() / n;
-        let projection = x
-            .iter()
-            .zip(grad)
-            .map(|(v, g)| (v - mean) * r * g)
-            .sum::<f32>()
-            / n;
-        out.extend(
-            x.iter()
-                .zip(grad)
-                .map(|(&v, &g)| r * (g - grad_mean - (v - mean) * r * projection)),
-        );
+        let grad_mean = lanes::sum(grad) / n;
+        let projection = lanes::sum_of_pairs(x, grad, |v, g| (v - mean) * r * g) / n;
+        lanes::map_pairs_into(out, x, grad, |v, g| {
+            r * (g - grad_mean - (v - mean) * r * projection)
+        });
     }
 }
 
@@ -86,6 +81,14 @@ mod tests {
     use burn::module::Param;
     use burn::nn::LayerNormConfig;
     use burn::tensor::Distribution;
+
+    #[test]
+    fn the_avx2_build_gives_the_baseline_bits() {
+        let x = super::super::spread_values(45 * 4, 5.0);
+        let grad = super::super::spread_values(45 * 4, 1.0);
+        let kernel = LayerNormalize { epsilon: 1e-6 };
+        super::super::assert_dispatch_matches_baseline(&kernel, &x, &grad, 45);
+    }
 
     #[test]
     fn matches_burns_layer_norm_and_its_gradient() {

@@ -26,6 +26,7 @@ use burn::tensor::DType;
 
 pub mod gelu;
 mod gemm;
+mod lanes;
 pub mod layer_norm;
 pub mod linear;
 pub mod matmul;
@@ -46,18 +47,18 @@ enum Saved {
 }
 
 /// A unary function with a hand-written backward, evaluated row by row on contiguous
-/// `f32` data.
+/// `f32` data. Implementations mark both methods `#[inline(always)]` so that they are
+/// compiled into each target of the row loops (see [`forward_each_row`]).
 trait FusedUnary: Clone + Send + Sync + std::fmt::Debug + 'static {
     /// What [`FusedUnary::backward`] receives as `saved`.
     const SAVES: Saved;
     /// Length of the rows the function works on (1 for elementwise functions).
     fn row_len(shape: &[usize]) -> usize;
-    /// Appends `f(x)` of row number `row` to `out` (appending rather than writing into a
-    /// zeroed buffer: the zeroing pass showed in the profile).
-    fn forward(&self, row: usize, x: &[f32], out: &mut Vec<f32>);
-    /// Appends `grad * f'(x)` of row number `row` to `out`, from the saved input or
+    /// Writes `f(x)` of row number `row` into `out` (of `x`'s length).
+    fn forward(&self, row: usize, x: &[f32], out: &mut [f32]);
+    /// Writes `grad * f'(x)` of row number `row` into `out`, from the saved input or
     /// output of that row (empty for [`Saved::Nothing`]).
-    fn backward(&self, row: usize, saved: &[f32], grad: &[f32], out: &mut Vec<f32>);
+    fn backward(&self, row: usize, saved: &[f32], grad: &[f32], out: &mut [f32]);
 }
 
 /// Applies `K` row by row to a flex tensor.
@@ -66,10 +67,8 @@ fn map_rows<K: FusedUnary>(kernel: &K, x: &FlexTensor) -> FlexTensor {
     let shape: Vec<usize> = x.layout().shape().to_vec();
     let row_len = K::row_len(&shape).max(1);
     let input: &[f32] = x.storage();
-    let mut out = Vec::with_capacity(input.len());
-    for (row, x) in input.chunks(row_len).enumerate() {
-        kernel.forward(row, x, &mut out);
-    }
+    let mut out = output_buffer(input.len());
+    forward_each_row(kernel, input, row_len, &mut out);
     FlexTensor::from_data(TensorData::new(out, shape))
 }
 
@@ -83,22 +82,54 @@ fn backward_rows<K: FusedUnary>(
     let shape: Vec<usize> = grad.layout().shape().to_vec();
     let row_len = K::row_len(&shape).max(1);
     let grad_data: &[f32] = grad.storage();
-    let mut out = Vec::with_capacity(grad_data.len());
-    match saved.map(FlexTensor::to_contiguous) {
-        Some(saved) => {
-            let saved_data: &[f32] = saved.storage();
-            let rows = saved_data.chunks(row_len).zip(grad_data.chunks(row_len));
-            for (row, (s, g)) in rows.enumerate() {
-                kernel.backward(row, s, g, &mut out);
-            }
+    let mut out = output_buffer(grad_data.len());
+    let saved = saved.map(FlexTensor::to_contiguous);
+    let saved_data: &[f32] = saved.as_ref().map_or(&[], |s| s.storage());
+    backward_each_row(kernel, saved_data, grad_data, row_len, &mut out);
+    FlexTensor::from_data(TensorData::new(out, shape))
+}
+
+// The two row loops are compiled for AVX2 + FMA too and dispatched at run time: the
+// kernels and `lanes` are inlined into them, so their loops vectorise eight wide where
+// the CPU allows (the workspace itself builds for baseline x86-64).
+
+/// The output of a row loop. Zeroed memory: `calloc`, which large buffers get from fresh
+/// pages without a pass (writing rows into uninitialised spare capacity would need
+/// `unsafe`, and appending through iterator adapters kept them out of the vectorised
+/// loops: their code is not inlined into the AVX2 version).
+fn output_buffer(len: usize) -> Vec<f32> {
+    vec![0.0; len]
+}
+
+/// `K::forward` of each row of `input`, into the same row of `out`.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn forward_each_row<K: FusedUnary>(kernel: &K, input: &[f32], row_len: usize, out: &mut [f32]) {
+    let rows = input.chunks(row_len).zip(out.chunks_mut(row_len));
+    for (row, (x, out)) in rows.enumerate() {
+        kernel.forward(row, x, out);
+    }
+}
+
+/// `K::backward` of each row of `grad` with the same row of `saved` (empty when the
+/// kernel saves nothing), into the same row of `out`.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn backward_each_row<K: FusedUnary>(
+    kernel: &K,
+    saved: &[f32],
+    grad: &[f32],
+    row_len: usize,
+    out: &mut [f32],
+) {
+    let rows = grad.chunks(row_len).zip(out.chunks_mut(row_len));
+    if saved.is_empty() {
+        for (row, (g, out)) in rows.enumerate() {
+            kernel.backward(row, &[], g, out);
         }
-        None => {
-            for (row, g) in grad_data.chunks(row_len).enumerate() {
-                kernel.backward(row, &[], g, &mut out);
-            }
+    } else {
+        for (row, (s, (g, out))) in saved.chunks(row_len).zip(rows).enumerate() {
+            kernel.backward(row, s, g, out);
         }
     }
-    FlexTensor::from_data(TensorData::new(out, shape))
 }
 
 /// The autodiff node of a fused function: its state is the saved input or output.
@@ -183,6 +214,67 @@ fn apply<K: FusedUnary, const D: usize>(
         }
         Route::Composed => composed(x),
     }
+}
+
+/// Checks that the dispatched row loops (AVX2 + FMA where this CPU has them) give the
+/// same bits as the kernel compiled for baseline x86-64, called here row by row, forward
+/// and backward, for rows of `row_len` taken from `x` (and `grad`).
+#[cfg(test)]
+fn assert_dispatch_matches_baseline<K: FusedUnary>(
+    kernel: &K,
+    x: &[f32],
+    grad: &[f32],
+    row_len: usize,
+) {
+    let mut dispatched = vec![0.0; x.len()];
+    forward_each_row(kernel, x, row_len, &mut dispatched);
+    let mut baseline = vec![0.0; x.len()];
+    for (row, (x, out)) in x
+        .chunks(row_len)
+        .zip(baseline.chunks_mut(row_len))
+        .enumerate()
+    {
+        kernel.forward(row, x, out);
+    }
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&dispatched), bits(&baseline), "forward");
+    let saved: &[f32] = match K::SAVES {
+        Saved::Input => x,
+        Saved::Output => &baseline,
+        Saved::Nothing => &[],
+    };
+    let mut dispatched_grad = vec![0.0; x.len()];
+    backward_each_row(kernel, saved, grad, row_len, &mut dispatched_grad);
+    let mut baseline_grad = vec![0.0; x.len()];
+    for (row, (g, out)) in grad
+        .chunks(row_len)
+        .zip(baseline_grad.chunks_mut(row_len))
+        .enumerate()
+    {
+        let s = if saved.is_empty() {
+            &[][..]
+        } else {
+            &saved[row * row_len..][..row_len]
+        };
+        kernel.backward(row, s, g, out);
+    }
+    assert_eq!(bits(&dispatched_grad), bits(&baseline_grad), "backward");
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    let avx2 = false;
+    println!(
+        "{}: AVX2 + FMA detected: {avx2}",
+        std::any::type_name::<K>()
+    );
+}
+
+/// Rows of `n` values spread over `[-scale, scale]`, with values of every sign and size.
+#[cfg(test)]
+fn spread_values(n: usize, scale: f32) -> Vec<f32> {
+    (0..n)
+        .map(|i| scale * (((i * 7919) % 1999) as f32 / 999.5 - 1.0))
+        .collect()
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@
 
 use burn::prelude::*;
 
-use super::{FusedUnary, Saved, apply};
+use super::{FusedUnary, Saved, apply, lanes};
 
 #[derive(Clone, Copy, Debug)]
 struct RmsNormalize {
@@ -14,9 +14,9 @@ struct RmsNormalize {
 
 impl RmsNormalize {
     /// `1 / rms` of one row.
-    #[inline]
+    #[inline(always)]
     fn inverse_rms(&self, x: &[f32]) -> f32 {
-        let mean_square = x.iter().map(|v| v * v).sum::<f32>() / x.len() as f32;
+        let mean_square = lanes::sum_of(x, |v| v * v) / x.len() as f32;
         1.0 / (mean_square + self.epsilon).sqrt()
     }
 }
@@ -30,21 +30,19 @@ impl FusedUnary for RmsNormalize {
         shape.last().copied().unwrap_or(1)
     }
 
-    fn forward(&self, _row: usize, x: &[f32], out: &mut Vec<f32>) {
+    #[inline(always)]
+    fn forward(&self, _row: usize, x: &[f32], out: &mut [f32]) {
         let r = self.inverse_rms(x);
-        out.extend(x.iter().map(|v| v * r));
+        lanes::map_into(out, x, |v| v * r);
     }
 
-    fn backward(&self, _row: usize, x: &[f32], grad: &[f32], out: &mut Vec<f32>) {
+    #[inline(always)]
+    fn backward(&self, _row: usize, x: &[f32], grad: &[f32], out: &mut [f32]) {
         let r = self.inverse_rms(x);
         let n = x.len() as f32;
         // mean(dy * y) with y = x r.
-        let projection = r * x.iter().zip(grad).map(|(x, g)| x * g).sum::<f32>() / n;
-        out.extend(
-            x.iter()
-                .zip(grad)
-                .map(|(&x, &g)| r * (g - x * r * projection)),
-        );
+        let projection = r * lanes::sum_of_pairs(x, grad, |x, g| x * g) / n;
+        lanes::map_pairs_into(out, x, grad, |x, g| r * (g - x * r * projection));
     }
 }
 
@@ -98,6 +96,14 @@ mod tests {
             let ms = row.iter().map(|&v| f64::from(v).powi(2)).sum::<f64>() / 96.0;
             assert!((ms - 1.0).abs() < 1e-5, "mean square {ms}");
         }
+    }
+
+    #[test]
+    fn the_avx2_build_gives_the_baseline_bits() {
+        let x = super::super::spread_values(37 * 5, 6.0);
+        let grad = super::super::spread_values(37 * 5, 1.0);
+        let kernel = RmsNormalize { epsilon: 1e-6 };
+        super::super::assert_dispatch_matches_baseline(&kernel, &x, &grad, 37);
     }
 
     #[test]

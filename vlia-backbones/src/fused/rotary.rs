@@ -47,7 +47,7 @@ struct Rotate {
 
 impl Rotate {
     /// cos and sin of the position of row number `row` of `[batch, heads, seq, _]`.
-    #[inline]
+    #[inline(always)]
     fn angles(&self, row: usize) -> (&[f32], &[f32]) {
         let t = &self.tables;
         let (batch, position) = (row / (self.heads * t.seq), row % t.seq);
@@ -57,13 +57,17 @@ impl Rotate {
     }
 
     /// Appends `x` rotated by the row's angles, or by their opposites when `inverse`.
-    #[inline]
-    fn rotate(&self, row: usize, x: &[f32], inverse: bool, out: &mut Vec<f32>) {
+    #[inline(always)]
+    fn rotate(&self, row: usize, x: &[f32], inverse: bool, out: &mut [f32]) {
         let (cos, sin) = self.angles(row);
         let sign = if inverse { -1.0 } else { 1.0 };
         let (x1, x2) = x.split_at(cos.len());
-        out.extend((0..cos.len()).map(|i| x1[i] * cos[i] - sign * x2[i] * sin[i]));
-        out.extend((0..cos.len()).map(|i| x2[i] * cos[i] + sign * x1[i] * sin[i]));
+        let (out1, out2) = out.split_at_mut(cos.len());
+        let halves = out1.iter_mut().zip(out2).zip(x1.iter().zip(x2));
+        for (((o1, o2), (&a, &b)), (&c, &s)) in halves.zip(cos.iter().zip(sin)) {
+            *o1 = a * c - sign * b * s;
+            *o2 = b * c + sign * a * s;
+        }
     }
 }
 
@@ -74,11 +78,13 @@ impl FusedUnary for Rotate {
         shape.last().copied().unwrap_or(1)
     }
 
-    fn forward(&self, row: usize, x: &[f32], out: &mut Vec<f32>) {
+    #[inline(always)]
+    fn forward(&self, row: usize, x: &[f32], out: &mut [f32]) {
         self.rotate(row, x, false, out);
     }
 
-    fn backward(&self, row: usize, _: &[f32], grad: &[f32], out: &mut Vec<f32>) {
+    #[inline(always)]
+    fn backward(&self, row: usize, _: &[f32], grad: &[f32], out: &mut [f32]) {
         self.rotate(row, grad, true, out);
     }
 }

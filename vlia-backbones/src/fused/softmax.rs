@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use burn::prelude::*;
 
-use super::{FusedUnary, Route, Saved, apply, route};
+use super::{FusedUnary, Route, Saved, apply, lanes, route};
 
 /// A boolean mask (`true` = masked) broadcast over the rows of `[batch, heads, q, k]`
 /// scores: its own batch and head dimensions are 1 or the scores'.
@@ -24,7 +24,7 @@ struct RowMask {
 
 impl RowMask {
     /// The mask row of score row number `row`.
-    #[inline]
+    #[inline(always)]
     fn row(&self, row: usize, len: usize) -> &[bool] {
         let q = row % self.queries;
         let h = (row / self.queries) % self.score_heads;
@@ -48,37 +48,34 @@ impl FusedUnary for SoftmaxLast {
         shape.last().copied().unwrap_or(1)
     }
 
-    fn forward(&self, row: usize, x: &[f32], out: &mut Vec<f32>) {
-        let start = out.len();
+    #[inline(always)]
+    fn forward(&self, row: usize, x: &[f32], out: &mut [f32]) {
+        // The max starts at f32::MIN, as Burn's attention clamps, so that a row masked
+        // everywhere with -inf gives zeros rather than NaN.
         match &self.mask {
             None => {
-                // Clamped as Burn's attention does, so that a row masked everywhere with
-                // -inf gives zeros rather than NaN.
-                let max = x.iter().fold(f32::MIN, |m, &v| m.max(v));
-                out.extend(x.iter().map(|&v| (v - max).exp()));
+                let max = lanes::max(x);
+                lanes::map_into(out, x, |v| lanes::exp(v - max));
             }
             Some(mask) => {
                 let masked = mask.row(row, x.len());
-                let kept = || x.iter().zip(masked).filter(|(_, m)| !**m).map(|(v, _)| *v);
-                let max = kept().fold(f32::MIN, f32::max);
-                out.extend(
-                    x.iter()
-                        .zip(masked)
-                        .map(|(&v, &m)| if m { 0.0 } else { (v - max).exp() }),
-                );
+                let max = lanes::max_unmasked(x, masked);
+                for ((o, &v), &m) in out.iter_mut().zip(x).zip(masked) {
+                    *o = if m { 0.0 } else { lanes::exp(v - max) };
+                }
             }
         }
-        let row = &mut out[start..];
         // A fully masked row sums to 0 and stays all zeros.
-        let inv = 1.0 / row.iter().sum::<f32>().max(f32::MIN_POSITIVE);
-        for o in row {
+        let inv = 1.0 / lanes::sum(out).max(f32::MIN_POSITIVE);
+        for o in out {
             *o *= inv;
         }
     }
 
-    fn backward(&self, _row: usize, y: &[f32], grad: &[f32], out: &mut Vec<f32>) {
-        let dot: f32 = y.iter().zip(grad).map(|(y, g)| y * g).sum();
-        out.extend(y.iter().zip(grad).map(|(&y, &g)| y * (g - dot)));
+    #[inline(always)]
+    fn backward(&self, _row: usize, y: &[f32], grad: &[f32], out: &mut [f32]) {
+        let dot = lanes::sum_of_pairs(y, grad, |y, g| y * g);
+        lanes::map_pairs_into(out, y, grad, |y, g| y * (g - dot));
     }
 }
 
@@ -197,6 +194,26 @@ mod tests {
                 "mask {mask_shape:?}: {errors:?}"
             );
         }
+    }
+
+    /// Masked and unmasked, rows of a length that is not a multiple of the lanes.
+    #[test]
+    fn the_avx2_build_gives_the_baseline_bits() {
+        let (rows, len) = (2 * 3 * 11, 29);
+        let x = super::super::spread_values(rows * len, 30.0);
+        let grad = super::super::spread_values(rows * len, 1.0);
+        let plain = SoftmaxLast { mask: None };
+        super::super::assert_dispatch_matches_baseline(&plain, &x, &grad, len);
+        let masked = SoftmaxLast {
+            mask: Some(Arc::new(RowMask {
+                masked: (0..2 * 11 * len).map(|i| (i * 5) % 7 < 2).collect(),
+                batch: 2,
+                heads: 1,
+                score_heads: 3,
+                queries: 11,
+            })),
+        };
+        super::super::assert_dispatch_matches_baseline(&masked, &x, &grad, len);
     }
 
     #[test]

@@ -13,8 +13,10 @@ keys and values. It times what the Rust bench times:
   Euler steps of the expert against the cached keys and values), split into prefix,
   intention and expert times;
 
-with the same repetitions (one warm-up, then 10, or 3 for `small`'s training steps) and
-the same median (the upper one of an even count, as the Rust bench's `v[len / 2]`).
+with the same repetitions (one warm-up, then 10, or 3 for `small`'s training steps, or
+`--reps N` as the bench's `-- --reps N`) and the same median (the upper one of an even
+count, as the Rust bench's `v[len / 2]`); training steps also report their fastest
+repetition, as the bench does.
 
 Not part of CI. See README.md in this folder for the venv and the commands.
 
@@ -687,19 +689,24 @@ def num_params(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
 
 
-def bench_preset(preset: str, clip: bool) -> dict:
+def bench_preset(preset: str, clip: bool, reps_override: int | None) -> dict:
     cfg = bench_config(preset)
     image = cfg.vision.image_size
     torch.manual_seed(0)
     model = Vlia(cfg)
     params = list(model.parameters())
     optim = torch.optim.AdamW(params, lr=LR, betas=ADAM_BETAS, eps=ADAM_EPS, weight_decay=0.0)
-    result = {"params": num_params(model), "train_ms": {}, "inference_ms": {}}
+    result = {
+        "params": num_params(model),
+        "train_ms": {},
+        "train_fastest_ms": {},
+        "inference_ms": {},
+    }
     model.train()
     for b in (8, 32):
         inputs, targets = make_batch(b, image, seed=0)
         gen = torch.Generator().manual_seed(1)
-        reps = 3 if preset == "small" else 10
+        reps = reps_override or (3 if preset == "small" else 10)
         times = []
         for i in range(reps + 1):
             start = time.perf_counter()
@@ -715,14 +722,19 @@ def bench_preset(preset: str, clip: bool) -> dict:
             if i > 0:
                 times.append((time.perf_counter() - start) * 1e3)  # the first step warms up
         result["train_ms"][str(b)] = median(times)
-        print(f"{preset:>6} train step, batch {b:>2}: {median(times):>9.1f} ms", flush=True)
+        result["train_fastest_ms"][str(b)] = min(times)
+        print(
+            f"{preset:>6} train step, batch {b:>2}: {median(times):>9.1f} ms"
+            f" (fastest {min(times):.1f})",
+            flush=True,
+        )
 
     model.eval()
     inputs, _ = make_batch(1, image, seed=0)
     gen = torch.Generator().manual_seed(2)
     total, prefix, intention, expert = [], [], [], []
     with torch.inference_mode():
-        for i in range(11):
+        for i in range((reps_override or 10) + 1):
             noise = torch.randn(1, HORIZON, ACTION_DIM, generator=gen)
             start = time.perf_counter()
             _, (tp, ti, te) = model.infer(inputs, noise)
@@ -864,6 +876,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--json", metavar="PATH", help="write the results as JSON")
     ap.add_argument(
+        "--reps",
+        type=int,
+        help="timed repetitions of each step (default 10, 3 for small's training steps)",
+    )
+    ap.add_argument(
         "--clip",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -889,6 +906,8 @@ def main(argv=None) -> int:
     unknown = [p for p in presets if p not in PRESETS]
     if unknown:
         ap.error(f"unknown presets {unknown}; choose from {PRESETS}")
+    if args.reps is not None and args.reps < 1:
+        ap.error("--reps takes a positive number of repetitions")
     global USE_SDPA
     USE_SDPA = args.sdpa
     torch.set_num_threads(args.threads)
@@ -910,7 +929,7 @@ def main(argv=None) -> int:
     )
     results = {}
     for p in presets:
-        results[p] = bench_preset(p, args.clip)
+        results[p] = bench_preset(p, args.clip, args.reps)
     if args.json:
         doc = {
             "torch_version": torch.__version__,

@@ -3,7 +3,9 @@
 //! backward, gradient sum, clipping, AdamW, the EMA. Runs alternate (1, N, 1, N) so the
 //! machine's drift hits both alike; prints samples/s of the timed steps and the ratio.
 //!
-//!   cargo bench -p experiments --bench train_threads [-- tiny64|base] [-- threads N]
+//!   cargo bench -p experiments --bench train_threads [-- tiny64|base|small] [-- threads N]
+//!
+//! A plain run times `tiny64` and `base`; `small` (about 4 minutes) runs only when named.
 
 use std::time::Instant;
 
@@ -81,9 +83,11 @@ fn main() {
             || std::thread::available_parallelism().map_or(2, |n| n.get()),
             |n| n.parse().expect("threads N: a number"),
         );
-    let presets: Vec<&str> = ["tiny64", "base"]
+    let named = |p: &str| args.iter().any(|a| a == p);
+    let any_named = ["tiny64", "base", "small"].into_iter().any(named);
+    let presets: Vec<&str> = ["tiny64", "base", "small"]
         .into_iter()
-        .filter(|p| args.is_empty() || args.iter().any(|a| a == p))
+        .filter(|&p| if any_named { named(p) } else { p != "small" })
         .collect();
     let registry = vlia_embodiments::builtin_registry();
     println!(

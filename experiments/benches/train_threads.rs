@@ -3,9 +3,10 @@
 //! backward, gradient sum, clipping, AdamW, the EMA. Runs alternate (1, N, 1, N) so the
 //! machine's drift hits both alike; prints samples/s of the timed steps and the ratio.
 //!
-//!   cargo bench -p experiments --bench train_threads [-- tiny64|base|small] [-- threads N]
+//!   cargo bench -p experiments --bench train_threads [-- tiny64|base|small] [-- threads N] [-- batch B]
 //!
-//! A plain run times `tiny64` and `base`; `small` (about 4 minutes) runs only when named.
+//! A plain run times `tiny64` and `base` at batch 32; `small` (about 4 minutes) runs only
+//! when named.
 
 use std::time::Instant;
 
@@ -20,7 +21,7 @@ const STEPS: usize = 40;
 /// Steps not timed: start-up (world generation, the first allocations).
 const WARM_UP: usize = 5;
 
-fn config(preset: &str) -> String {
+fn config(preset: &str, batch: usize) -> String {
     let model = if preset == "tiny64" { "tiny" } else { preset };
     format!(
         r#"
@@ -32,7 +33,7 @@ horizon = 16
 [train]
 pretrain_steps = {STEPS}
 steps = 0
-batch_size = 32
+batch_size = {batch}
 warmup_steps = 2
 frozen_backbone_steps = 0
 ema_decay = 0.99
@@ -47,7 +48,7 @@ robot_demos = 10
 }
 
 /// Samples per second over the timed steps of one training.
-fn run(setup: &RunSetup, threads: usize) -> f64 {
+fn run(setup: &RunSetup, threads: usize, batch: usize) -> f64 {
     let dir = tempfile::tempdir().expect("a temporary folder");
     let started = Instant::now();
     train(
@@ -65,9 +66,9 @@ fn run(setup: &RunSetup, threads: usize) -> f64 {
     let wall = started.elapsed().as_secs_f64();
     let records = metrics_log::read(&dir.path().join("metrics.jsonl")).expect("metrics");
     let timed = &records[WARM_UP..];
-    let seconds: f64 = timed.iter().map(|r| 32.0 / r.samples_per_s).sum();
+    let seconds: f64 = timed.iter().map(|r| batch as f64 / r.samples_per_s).sum();
     eprintln!("    {threads} thread(s): {wall:.1} s in all");
-    timed.len() as f64 * 32.0 / seconds
+    timed.len() as f64 * batch as f64 / seconds
 }
 
 fn main() {
@@ -75,14 +76,20 @@ fn main() {
         .skip(1)
         .filter(|a| a != "--bench")
         .collect();
-    let threads = args
-        .iter()
-        .position(|a| a == "threads")
-        .and_then(|i| args.get(i + 1))
-        .map_or_else(
-            || std::thread::available_parallelism().map_or(2, |n| n.get()),
-            |n| n.parse().expect("threads N: a number"),
-        );
+    let value_of = |name: &str| {
+        let i = args.iter().position(|a| a == name)?;
+        let parsed = args.get(i + 1).and_then(|n| n.parse::<usize>().ok());
+        match parsed {
+            Some(n) if n > 0 => Some(n),
+            _ => {
+                eprintln!("error: `{name}` takes a positive whole number");
+                std::process::exit(2);
+            }
+        }
+    };
+    let threads = value_of("threads")
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let batch = value_of("batch").unwrap_or(32);
     let named = |p: &str| args.iter().any(|a| a == p);
     let any_named = ["tiny64", "base", "small"].into_iter().any(named);
     let presets: Vec<&str> = ["tiny64", "base", "small"]
@@ -91,17 +98,17 @@ fn main() {
         .collect();
     let registry = vlia_embodiments::builtin_registry();
     println!(
-        "VLIA training throughput, Burn flex CPU, batch 32, {} timed steps per run, 1 vs {threads} threads",
+        "VLIA training throughput, Burn flex CPU, batch {batch}, {} timed steps per run, 1 vs {threads} threads",
         STEPS - WARM_UP
     );
     for preset in presets {
         let config: ExperimentConfig =
-            parse_config(&config(preset), "bench config", &registry).expect("bench config");
+            parse_config(&config(preset, batch), "bench config", &registry).expect("bench config");
         let setup = RunSetup::new(&config, &registry).expect("bench setup");
         let mut rates = [Vec::new(), Vec::new()];
         for _ in 0..2 {
-            rates[0].push(run(&setup, 1));
-            rates[1].push(run(&setup, threads));
+            rates[0].push(run(&setup, 1, batch));
+            rates[1].push(run(&setup, threads, batch));
         }
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         let (one, many) = (mean(&rates[0]), mean(&rates[1]));

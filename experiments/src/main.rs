@@ -52,6 +52,13 @@ enum Command {
         /// Compute device: flex, ndarray or wgpu (the last two need their cargo features).
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
+        /// Reference logits (a safetensors file with `logits`, e.g. the ones transformers
+        /// wrote): print the largest difference and fail past `--tolerance`.
+        #[arg(long)]
+        expect: Option<PathBuf>,
+        /// Largest absolute difference `--expect` accepts.
+        #[arg(long, default_value_t = 1e-4, requires = "expect")]
+        tolerance: f32,
     },
     /// Train a config: grounding on human gaze (`train.grounding_steps`), pre-training on
     /// human clips (`train.pretrain_steps`), then post-training on robot + human data
@@ -229,7 +236,14 @@ fn main() -> ExitCode {
             inputs,
             out,
             device,
-        } => commands::hf_logits::run(&checkpoint, &inputs, &out, device),
+            expect,
+            tolerance,
+        } => {
+            let expected = expect
+                .as_deref()
+                .map(|path| commands::hf_logits::Expected { path, tolerance });
+            commands::hf_logits::run(&checkpoint, &inputs, &out, device, expected)
+        }
         Command::Train {
             config,
             resume,

@@ -217,16 +217,37 @@ fn hf_logits_reproduces_the_transformers_fixture() {
     let fixture = workspace_root().join("vlia-backbones/fixtures/tiny_paligemma");
     let out_path =
         std::env::temp_dir().join(format!("vlia-hf-logits-{}.safetensors", std::process::id()));
-    let out = vlia(&[
-        "hf-logits",
-        "--checkpoint",
-        fixture.to_str().unwrap(),
-        "--inputs",
-        fixture.join("inputs.safetensors").to_str().unwrap(),
-        "--out",
-        out_path.to_str().unwrap(),
-    ]);
+    let expected = fixture.join("logits.safetensors");
+    let run = |tolerance: &str| {
+        vlia(&[
+            "hf-logits",
+            "--checkpoint",
+            fixture.to_str().unwrap(),
+            "--inputs",
+            fixture.join("inputs.safetensors").to_str().unwrap(),
+            "--out",
+            out_path.to_str().unwrap(),
+            "--expect",
+            expected.to_str().unwrap(),
+            "--tolerance",
+            tolerance,
+        ])
+    };
+    let out = run("1e-4");
     assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stdout).contains("max |difference| to"),
+        "{}",
+        text(&out.stdout)
+    );
+    // The same logits against a tolerance below their rounding: a failure that says so.
+    let strict = run("1e-12");
+    assert!(!strict.status.success());
+    assert!(
+        text(&strict.stderr).contains("more than the tolerance"),
+        "{}",
+        text(&strict.stderr)
+    );
     let read = |path: &Path| -> Vec<f32> {
         let bytes = std::fs::read(path).unwrap();
         let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();

@@ -13,6 +13,8 @@
 //! the same layout. `-- --reps N` times N repetitions of each step instead of the default
 //! (10; 3 for `small`'s training steps); training steps also print their fastest
 //! repetition, steadier than the median when other work shares the machine.
+//! `-- --device wgpu` runs on the GPU (build with `--features wgpu`); the default is flex
+//! on one CPU thread.
 
 use std::time::{Duration, Instant};
 
@@ -21,6 +23,7 @@ use burn::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_backbones::PaliGemmaConfig;
+use vlia_core::DeviceChoice;
 use vlia_heads::flow_expert::FlowExpertConfig;
 use vlia_heads::vlia::{
     IntentionChoice, Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets, normal_tensor,
@@ -165,12 +168,13 @@ fn time_training(
     cfg: &VliaConfig,
     image: usize,
     reps: Option<usize>,
+    device: &Device,
     references: &[Reference],
 ) -> (
     serde_json::Map<String, serde_json::Value>,
     serde_json::Map<String, serde_json::Value>,
 ) {
-    let device = Device::flex().autodiff();
+    let device = device.clone().autodiff();
     let mut model: Vlia = cfg.init(&device).expect("compatible preset");
     let mut optim = AdamWConfig::new().with_weight_decay(0.0).init();
     let (mut train_ms, mut train_fastest_ms) = (serde_json::Map::new(), serde_json::Map::new());
@@ -219,6 +223,24 @@ fn main() {
         }
     };
     let json_out = values_of(&args, "--json").pop();
+    let choice = match values_of(&args, "--device")
+        .pop()
+        .map(|d| d.parse::<DeviceChoice>())
+    {
+        None => DeviceChoice::Flex,
+        Some(Ok(choice)) => choice,
+        Some(Err(e)) => {
+            eprintln!("error: --device: {e}");
+            std::process::exit(2);
+        }
+    };
+    let device = match choice.device() {
+        Ok(device) => device,
+        Err(e) => {
+            eprintln!("error: --device: {e}");
+            std::process::exit(2);
+        }
+    };
     let reps = match values_of(&args, "--reps").pop().map(|n| n.parse::<usize>()) {
         None => None,
         Some(Ok(n)) if n > 0 => Some(n),
@@ -228,7 +250,11 @@ fn main() {
         }
     };
     let mut results = serde_json::Map::new();
-    println!("VLIA model benchmark, Burn flex CPU backend, median of timed repetitions");
+    let backend = match choice {
+        DeviceChoice::Flex => "Burn flex CPU backend".to_string(),
+        other => format!("Burn {} backend", other.as_str()),
+    };
+    println!("VLIA model benchmark, {backend}, median of timed repetitions");
     let presets = match only.as_deref() {
         Some(one) => vec![one],
         None => PRESETS.to_vec(),
@@ -238,17 +264,17 @@ fn main() {
         let image = cfg.vlm.vision.image_size;
         let mut entry = serde_json::Map::new();
         let inference: Vlia = if preset == REAL_SIZE {
-            let model = cfg.init(&Device::flex()).expect("compatible preset");
+            let model = cfg.init(&device).expect("compatible preset");
             // Burn draws the weights lazily, in the warm-up call below.
             println!("{preset}: {} parameters", model.num_params());
             model
         } else {
-            let (train_ms, fastest) = time_training(preset, &cfg, image, reps, &references);
+            let (train_ms, fastest) =
+                time_training(preset, &cfg, image, reps, &device, &references);
             entry.insert("train_ms".into(), train_ms.into());
             entry.insert("train_fastest_ms".into(), fastest.into());
-            cfg.init(&Device::flex()).expect("compatible preset")
+            cfg.init(&device).expect("compatible preset")
         };
-        let device = Device::flex();
         let (inputs, _) = batch(1, image, &device);
         let mut rng = StdRng::seed_from_u64(2);
         let (mut total, mut prefix, mut intention, mut expert) =
@@ -298,7 +324,11 @@ fn main() {
         results.insert(preset.to_string(), entry.into());
     }
     if let Some(path) = json_out {
-        let out = serde_json::json!({ "backend": "burn flex", "threads": 1, "results": results });
+        let out = serde_json::json!({
+            "backend": format!("burn {}", choice.as_str()),
+            "threads": 1,
+            "results": results
+        });
         if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&out).unwrap()) {
             eprintln!("error: cannot write {path}: {e}");
             std::process::exit(2);

@@ -11,11 +11,18 @@ use vlia_backbones::hf_logits::paligemma_logits;
 use vlia_core::DeviceChoice;
 use vlia_core::io::atomic_write;
 
+/// The reference logits `vlia hf-logits --expect` compares with, and how closely.
+pub struct Expected<'a> {
+    pub path: &'a Path,
+    pub tolerance: f32,
+}
+
 pub fn run(
     checkpoint: &Path,
     inputs: &Path,
     out: &Path,
     device: DeviceChoice,
+    expected: Option<Expected>,
 ) -> Result<(), String> {
     let device = device.device().map_err(|e| e.to_string())?;
     let bytes = std::fs::read(inputs).map_err(|e| format!("{}: {e}", inputs.display()))?;
@@ -83,5 +90,55 @@ pub fn run(
     .map_err(|e| e.to_string())?;
     atomic_write(out, &bytes).map_err(|e| e.to_string())?;
     println!("logits {shape:?} written to {}", out.display());
-    Ok(())
+    match expected {
+        Some(expected) => compare(&shape, &values, &expected),
+        None => Ok(()),
+    }
+}
+
+/// The largest absolute difference between `values` and the `logits` of
+/// `expected.path`, printed; an error past the tolerance or for another shape.
+fn compare(shape: &[usize], values: &[f32], expected: &Expected) -> Result<(), String> {
+    let path = expected.path.display();
+    let bytes = std::fs::read(expected.path).map_err(|e| format!("{path}: {e}"))?;
+    let file = SafeTensors::deserialize(&bytes)
+        .map_err(|e| format!("{path}: not a safetensors file: {e}"))?;
+    let reference = file
+        .tensor("logits")
+        .map_err(|_| format!("{path}: no tensor `logits`"))?;
+    if reference.dtype() != Dtype::F32 || reference.shape() != shape {
+        return Err(format!(
+            "{path}: `logits` is {:?} {:?}, but these logits are F32 {shape:?}",
+            reference.dtype(),
+            reference.shape()
+        ));
+    }
+    let reference = reference
+        .data()
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
+    // NaN anywhere counts as an infinite difference.
+    let worst = values
+        .iter()
+        .zip(reference)
+        .map(|(a, b)| {
+            if (a - b).is_nan() {
+                f32::INFINITY
+            } else {
+                (a - b).abs()
+            }
+        })
+        .fold(0.0f32, f32::max);
+    println!(
+        "max |difference| to {path}: {worst:.3e} (tolerance {:.1e})",
+        expected.tolerance
+    );
+    if worst <= expected.tolerance {
+        Ok(())
+    } else {
+        Err(format!(
+            "the logits differ from {path} by up to {worst:.3e}, more than the tolerance {:.1e}",
+            expected.tolerance
+        ))
+    }
 }

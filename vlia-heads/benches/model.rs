@@ -154,6 +154,12 @@ fn compare(references: &[Reference], path: &[&str], ours: f64, what: &str) {
     }
 }
 
+/// Ends the bench on a bad argument or file, with `message`.
+fn exit_with(message: &str) -> ! {
+    eprintln!("error: {message}");
+    std::process::exit(2);
+}
+
 /// `--name VALUE` arguments, in order.
 fn values_of(args: &[String], name: &str) -> Vec<String> {
     args.windows(2)
@@ -211,44 +217,25 @@ fn main() {
         .iter()
         .find(|a| PRESETS.contains(&a.as_str()) || a.as_str() == REAL_SIZE)
         .cloned();
-    let references: Vec<Reference> = match values_of(&args, "--reference")
+    let references: Vec<Reference> = values_of(&args, "--reference")
         .iter()
         .map(|p| Reference::load(p))
-        .collect()
-    {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            std::process::exit(2);
-        }
-    };
+        .collect::<Result<_, _>>()
+        .unwrap_or_else(|e| exit_with(&e));
     let json_out = values_of(&args, "--json").pop();
-    let choice = match values_of(&args, "--device")
+    let choice = values_of(&args, "--device")
         .pop()
-        .map(|d| d.parse::<DeviceChoice>())
-    {
-        None => DeviceChoice::Flex,
-        Some(Ok(choice)) => choice,
-        Some(Err(e)) => {
-            eprintln!("error: --device: {e}");
-            std::process::exit(2);
-        }
-    };
-    let device = match choice.device() {
-        Ok(device) => device,
-        Err(e) => {
-            eprintln!("error: --device: {e}");
-            std::process::exit(2);
-        }
-    };
-    let reps = match values_of(&args, "--reps").pop().map(|n| n.parse::<usize>()) {
-        None => None,
-        Some(Ok(n)) if n > 0 => Some(n),
-        Some(_) => {
-            eprintln!("error: --reps takes a positive whole number of repetitions");
-            std::process::exit(2);
-        }
-    };
+        .map_or(Ok(DeviceChoice::Flex), |d| d.parse::<DeviceChoice>())
+        .unwrap_or_else(|e| exit_with(&format!("--device: {e}")));
+    let device = choice
+        .device()
+        .unwrap_or_else(|e| exit_with(&format!("--device: {e}")));
+    let reps = values_of(&args, "--reps")
+        .pop()
+        .map(|n| match n.parse::<usize>() {
+            Ok(n) if n > 0 => n,
+            _ => exit_with("--reps takes a positive whole number of repetitions"),
+        });
     let mut results = serde_json::Map::new();
     let backend = match choice {
         DeviceChoice::Flex => "Burn flex CPU backend".to_string(),
@@ -330,8 +317,7 @@ fn main() {
             "results": results
         });
         if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&out).unwrap()) {
-            eprintln!("error: cannot write {path}: {e}");
-            std::process::exit(2);
+            exit_with(&format!("cannot write {path}: {e}"));
         }
         println!("written: {path}");
     }

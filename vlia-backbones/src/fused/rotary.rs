@@ -56,7 +56,8 @@ impl Rotate {
         (&t.cos[range.clone()], &t.sin[range])
     }
 
-    /// Appends `x` rotated by the row's angles, or by their opposites when `inverse`.
+    /// Writes `x` rotated by the row's angles (or by their opposites when `inverse`)
+    /// into `out`.
     #[inline(always)]
     fn rotate(&self, row: usize, x: &[f32], inverse: bool, out: &mut [f32]) {
         let (cos, sin) = self.angles(row);

@@ -4,13 +4,13 @@
 //!
 //! `cargo run --release -p experiments --example demo_scene_probe -- CONFIG CHECKPOINT`
 
-use experiments::evaluation::closed_loop::policy;
-use experiments::evaluation::report::load_for_eval;
-use experiments::run_setup::RunSetup;
 use vlia_core::{ExperimentConfig, load_config};
 use vlia_sim::eval::run_episode;
 use vlia_sim::scene::{Scene, Split};
 use vlia_sim::world::GazeWorld;
+use vlia_train::RunSetup;
+use vlia_train::TrainedPolicy;
+use vlia_train::trained_policy::make_policy;
 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -22,14 +22,15 @@ fn main() -> Result<(), String> {
         load_config(config_path.as_ref(), &registry).map_err(|e| e.to_string())?;
     let setup = RunSetup::new(&config, &registry).map_err(|e| e.to_string())?;
     let device = burn::prelude::Device::flex();
-    let (model, stats) =
-        load_for_eval(checkpoint.as_ref(), &setup, &device).map_err(|e| e.to_string())?;
+    let (model, stats) = TrainedPolicy::load_into(checkpoint.as_ref(), setup.clone(), &device)
+        .map(|t| (t.model, t.stats))
+        .map_err(|e| e.to_string())?;
     let closed_loop = GazeWorld::closed_loop(&config.world);
     let mut renderer = GazeWorld::renderer(&config.world).map_err(|e| e.to_string())?;
     let mut successes = 0;
     for i in 0..config.world.robot_demos as u64 {
         let scene = Scene::robot(config.world.seed + i, Split::Id);
-        let mut p = policy(&setup, &model, &stats, config.model.cot, &device, i);
+        let mut p = make_policy(&setup, &model, &stats, config.model.cot, &device, i);
         let result =
             run_episode(&scene, &mut p, &mut renderer, &closed_loop).map_err(|e| e.to_string())?;
         successes += usize::from(result.success);

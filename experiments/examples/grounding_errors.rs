@@ -7,12 +7,12 @@
 //!
 //! `cargo run --release -p experiments --example grounding_errors -- CHECKPOINT CONFIG`
 
-use experiments::evaluation::offline::{held_out_world, predict};
-use experiments::evaluation::report::load_for_eval;
-use experiments::run_setup::RunSetup;
 use vlia_core::config_load::load_config;
 use vlia_core::gaze::nearest_candidate;
+use vlia_eval::offline::{held_out_world, predict};
 use vlia_sim::human_demo::ClipPhase;
+use vlia_train::RunSetup;
+use vlia_train::TrainedPolicy;
 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -23,8 +23,9 @@ fn main() -> Result<(), String> {
     let config = load_config(config_path.as_ref(), &registry).map_err(|e| e.to_string())?;
     let setup = RunSetup::new(&config, &registry).map_err(|e| e.to_string())?;
     let device = burn::prelude::Device::flex();
-    let (model, stats) =
-        load_for_eval(checkpoint.as_ref(), &setup, &device).map_err(|e| e.to_string())?;
+    let (model, stats) = TrainedPolicy::load_into(checkpoint.as_ref(), setup.clone(), &device)
+        .map(|t| (t.model, t.stats))
+        .map_err(|e| e.to_string())?;
     let mut world = held_out_world(&setup).map_err(|e| e.to_string())?;
     let predictions =
         predict(&setup, &model, &stats, &mut world, true, &device).map_err(|e| e.to_string())?;

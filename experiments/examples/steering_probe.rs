@@ -5,7 +5,7 @@
 //!
 //! `cargo run --release -p experiments --example steering_probe -- CHECKPOINT [SCENES] [STEPS]`
 
-use experiments::serve::{ServeOptions, open};
+use vlia_serve::{ServeOptions, open};
 use vlia_sim::scene::{Scene, Split};
 use vlia_sim::steering::steer_scene;
 use vlia_sim::world::GazeWorld;
@@ -38,7 +38,7 @@ fn main() -> Result<(), String> {
         &ServeOptions::default(),
     )
     .map_err(|e| e.to_string())?;
-    let config = experiments::training::checkpoint::read_meta(checkpoint.as_ref())
+    let config = vlia_train::checkpoint::read_meta(checkpoint.as_ref())
         .map_err(|e| e.to_string())?
         .config;
     let closed_loop = GazeWorld::closed_loop(&config.world);

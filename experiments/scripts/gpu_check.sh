@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU check of issue 10, for a machine with a GPU (run from the repository root):
+# The GPU check (wgpu build, fixture logits, model bench, a timed quick ablation), for a machine with a GPU (run from the repository root):
 #   1. build `vlia` and the model bench with `--features wgpu` (timed);
 #   2. the transformers fixture's logits on wgpu (`vlia hf-logits --expect`, 1e-4);
 #   3. the model bench on wgpu: `small` training and inference, then `paligemma-3b-224`

@@ -278,7 +278,7 @@ fn main() -> ExitCode {
             &checkpoint,
             config.as_deref(),
             &format!("{host}:{port}"),
-            &experiments::serve::ServeOptions {
+            &vlia_serve::ServeOptions {
                 image_key,
                 cot,
                 seed,

@@ -9,8 +9,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use experiments::training::metrics_log::{self, StepRecord};
 use rand::{RngExt, SeedableRng};
+use vlia_train::metrics_log::{self, StepRecord};
 
 const KILLS: usize = 6;
 

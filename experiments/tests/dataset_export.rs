@@ -288,7 +288,17 @@ fn training_on_the_export_follows_gazeworld() {
     let (_, out, sources) = export(&dir);
     let runs = dir.join("runs");
     common::train(&dir, "onthefly", &config_text("onthefly", &runs, ""));
-    common::train(&dir, "fromdisk", &config_text("fromdisk", &runs, &sources));
+    // A run on datasets alone builds its words from their tasks unless told: give it
+    // GazeWorld's vocabulary, so both runs tokenise the instructions alike.
+    let words: Vec<String> = vlia_sim::language::vocabulary()
+        .iter()
+        .map(|w| format!("{w:?}"))
+        .collect();
+    let fromdisk = config_text("fromdisk", &runs, &sources).replace(
+        "horizon = 8\n",
+        &format!("horizon = 8\nvocabulary = [{}]\n", words.join(", ")),
+    );
+    common::train(&dir, "fromdisk", &fromdisk);
     let (a, b) = (
         losses(&runs.join("onthefly")),
         losses(&runs.join("fromdisk")),

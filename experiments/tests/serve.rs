@@ -11,12 +11,12 @@ mod common;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use experiments::serve::numpy_msgpack::{NdArray, decode, encode, get};
-use experiments::serve::server::{RunningServer, start};
-use experiments::serve::{ServeOptions, open};
 use rmpv::Value;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
 use tokio_tungstenite::tungstenite::{Message, connect};
+use vlia_serve::numpy_msgpack::{NdArray, decode, encode, get};
+use vlia_serve::server::{RunningServer, start};
+use vlia_serve::{ServeOptions, open};
 
 const MICRO_MODEL_SIZE: &str = include_str!("fixtures/micro_model_size.toml");
 const HORIZON: usize = 8;

@@ -6,7 +6,7 @@
 
 mod common;
 
-use experiments::serve::{ServeOptions, open};
+use vlia_serve::{ServeOptions, open};
 use vlia_sim::scene::{Scene, Split};
 use vlia_sim::steering::steer_scene;
 use vlia_sim::world::GazeWorld;
@@ -60,7 +60,7 @@ robot_demos = 100
         &ServeOptions::default(),
     )
     .unwrap();
-    let world = experiments::training::checkpoint::read_meta(&checkpoint)
+    let world = vlia_train::checkpoint::read_meta(&checkpoint)
         .unwrap()
         .config
         .world;

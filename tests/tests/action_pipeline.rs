@@ -4,10 +4,9 @@
 //! in-distribution scenes in closed loop. If this failed, no trained model could succeed.
 
 use burn::prelude::Device;
-use experiments::evaluation::closed_loop::policy;
+use vlia_train::trained_policy::make_policy;
 mod common;
 
-use experiments::run_setup::RunSetup;
 use vlia_core::{
     GazeLabel, HandMask, Observation, Policy, PolicyError, PolicyOutput, UnifiedVector,
 };
@@ -16,6 +15,7 @@ use vlia_sim::eval::evaluate_split;
 use vlia_sim::expert::ScriptedExpert;
 use vlia_sim::scene::Split;
 use vlia_sim::world::GazeWorld;
+use vlia_train::RunSetup;
 
 /// The expert, answered through the model's input and output transforms.
 struct ThroughPipeline {
@@ -106,7 +106,7 @@ robot_demos = 10
             )?;
             Ok(Box::new(ThroughPipeline {
                 expert,
-                output: policy(&setup, &model, &stats, false, &device, 0),
+                output: make_policy(&setup, &model, &stats, false, &device, 0),
                 setup: setup.clone(),
             }) as Box<dyn Policy>)
         },

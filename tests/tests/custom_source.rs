@@ -4,8 +4,6 @@
 
 mod common;
 
-use experiments::training::Phase;
-use experiments::training::batches::TrainingData;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_core::action_chunk::ChunkSteps;
@@ -13,6 +11,8 @@ use vlia_core::sample_source::{SampleSource, TrainingSources};
 use vlia_core::{
     Embodiment, GazeLabel, GazePoint, HandMask, Image, ImageSize, Result, Sample, UnifiedVector,
 };
+use vlia_train::Phase;
+use vlia_train::batches::TrainingData;
 
 const INSTRUCTION: &str = "put the recorded block on the plate";
 const ORACLE: GazePoint = GazePoint { x: 10.5, y: 20.5 };

@@ -8,15 +8,16 @@
 
 use std::collections::HashMap;
 use std::path::Path;
+use vlia_train::TrainedPolicy;
 
 use burn::prelude::Device;
-use experiments::run_setup::{ProgressOutput, RunSetup};
-use experiments::training::run_lock::RunLock;
-use experiments::training::{TrainOptions, train};
 use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
 use vlia_core::ExperimentConfig;
 use vlia_core::config_load::parse_config;
+use vlia_train::run_lock::RunLock;
+use vlia_train::{ProgressOutput, RunSetup};
+use vlia_train::{TrainOptions, train};
 
 const CONFIG: &str = r#"
 [run]
@@ -194,10 +195,10 @@ fn evaluating_with_a_config_that_changes_the_meaning_is_refused() {
     changed.data.delta_actions = !changed.data.delta_actions;
     changed.data.normalization = vlia_core::normalization::NormMode::Quantile;
     let other = RunSetup::new(&changed, &registry).unwrap();
-    let error =
-        experiments::evaluation::report::load_for_eval(&trained.checkpoint, &other, &device)
-            .unwrap_err()
-            .to_string();
+    let error = TrainedPolicy::load_into(&trained.checkpoint, other.clone(), &device)
+        .map(|t| (t.model, t.stats))
+        .unwrap_err()
+        .to_string();
     assert!(
         error.contains(&format!(
             "data.delta_actions: {} vs {}",
@@ -212,7 +213,9 @@ fn evaluating_with_a_config_that_changes_the_meaning_is_refused() {
     inference.world.execute_steps = 4;
     inference.model.cot = false;
     let fine = RunSetup::new(&inference, &registry).unwrap();
-    experiments::evaluation::report::load_for_eval(&trained.checkpoint, &fine, &device).unwrap();
+    TrainedPolicy::load_into(&trained.checkpoint, fine.clone(), &device)
+        .map(|t| (t.model, t.stats))
+        .unwrap();
 }
 
 #[test]

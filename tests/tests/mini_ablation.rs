@@ -8,7 +8,7 @@ use std::path::Path;
 
 use burn::prelude::Device;
 use experiments::ablation::{AblationOptions, run};
-use experiments::run_setup::ProgressOutput;
+use vlia_train::ProgressOutput;
 
 const MINI_PRESET: &str = r#"
 [presets.mini]
@@ -164,6 +164,24 @@ fn the_shipped_ablation_runs_in_miniature() {
     let gates = results["gates"].as_array().unwrap();
     assert_eq!(gates.len(), 5);
     assert!(gates.iter().all(|g| g["passed"].is_boolean()));
+    // Each declared comparison, pooled over its splits, with a p-value in [0, 1].
+    let comparisons = results["comparisons"].as_array().unwrap();
+    assert_eq!(comparisons.len(), 5);
+    for c in comparisons {
+        let trials = c["better_rate"]["trials"].as_u64().unwrap();
+        let splits = c["splits"].as_array().unwrap().len() as u64;
+        // Two ID trials, one per OOD split in the mini preset.
+        let expected: u64 = c["splits"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| if s == "id" { 2 } else { 1 })
+            .sum();
+        assert!(splits > 0);
+        assert_eq!(trials, expected, "{c}");
+        let p = c["p_value"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&p), "{c}");
+    }
 
     let table = std::fs::read_to_string(&outcome.results_md).unwrap();
     for name in names {

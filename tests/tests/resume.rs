@@ -10,11 +10,11 @@
 use std::path::Path;
 
 use burn::prelude::Device;
-use experiments::run_setup::{ProgressOutput, RunSetup};
-use experiments::training::metrics_log::{self, StepRecord};
-use experiments::training::{Phase, TrainOptions, train};
 use vlia_core::ExperimentConfig;
 use vlia_core::config_load::parse_config;
+use vlia_train::metrics_log::{self, StepRecord};
+use vlia_train::{Phase, TrainOptions, train};
+use vlia_train::{ProgressOutput, RunSetup};
 
 const CONFIG: &str = r#"
 [run]
@@ -161,7 +161,11 @@ fn interrupted_and_resumed(threads: usize) {
         kept,
         ["step_0000009.safetensors", "step_0000015.safetensors"]
     );
-    assert!(whole.join("loss_curve.png").exists());
+    // The resumed run's metrics log (both pieces) draws as one loss curve.
+    let curve = vlia_eval::figures::draw_run_loss_curve(&pieces)
+        .unwrap()
+        .unwrap();
+    assert!(curve.exists());
 }
 
 #[test]

@@ -3,14 +3,14 @@
 
 mod common;
 
-use experiments::training::Phase;
-use experiments::training::batches::TrainingData;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_embodiments::aloha::Aloha;
 use vlia_sim::eval::oracle_intention;
 use vlia_sim::sim::{RobotSim, SimConfig};
 use vlia_sim::world::GazeWorld;
+use vlia_train::Phase;
+use vlia_train::batches::TrainingData;
 
 /// The training data of a robot-only run, and the world it draws from.
 fn data(robot_intention: &str) -> (TrainingData, GazeWorld) {

@@ -4,8 +4,8 @@
 //!
 //! That is the same function as Burn's `gelu_approximate` (`0.5 x (1 + tanh(u)) =
 //! x sigmoid(2u)`), with fewer, cheaper operations: on flex, Burn's version spends about
-//! 17% of a `tiny` training step in libm's scalar `tanhf` and `powf` (perf, docs/NOTES.md
-//! session 5), while `sigmoid` is one fused pass over `expf` with a backward that reuses
+//! 17% of a `tiny` training step in libm's scalar `tanhf` and `powf` (perf, the lab notebook,
+//! 2026-12-15), while `sigmoid` is one fused pass over `expf` with a backward that reuses
 //! its output, and `x^3` is two multiplications.
 
 use burn::prelude::*;

@@ -20,7 +20,7 @@ pub fn merge_heads(x: Tensor<4>) -> Tensor<3> {
 /// Grouped-query attention: query head `h` attends with key / value head
 /// `h / (heads / kv_heads)`. The query heads that share a key head are stacked along the
 /// query axis, so each key head is one matrix product and keys and values are never
-/// repeated (repeating them was 2.4% of a training step in copies, docs/NOTES.md session
+/// repeated (repeating them was 2.4% of a training step in copies, docs/lab-notebook.md session
 /// 12). The same attention as [`attend`] on keys and values repeated per query head.
 ///
 /// # Shapes

@@ -251,7 +251,7 @@ fn a_mismatched_checkpoint_lists_every_problem() {
 
 #[test]
 fn inputs_the_model_cannot_read_are_refused_before_it_runs() {
-    // Each of these crashed or silently misread before (issue 13): a zero batch segfaulted
+    // Each of these once crashed or silently misread: a zero batch segfaulted
     // in the GEMM, other sizes panicked, NaN gave NaN logits, a larger image lost its border.
     let device = Device::flex();
     let (pixels, ids) = inputs(&device);

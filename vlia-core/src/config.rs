@@ -167,11 +167,20 @@ pub struct ModelConfig {
     /// `IntentionHead::soft_targets`.
     #[serde(default)]
     pub intention_label_sigma_px: f64,
-    /// A Hugging Face `tokenizer.json` of PaliGemma's kind (absent = the embedded world's
-    /// word vocabulary). Prompts are built as PaliGemma's processor does: `<bos>`, the
-    /// instruction, `"\n"`.
+    /// A Hugging Face `tokenizer.json` of PaliGemma's kind. Prompts are built as
+    /// PaliGemma's processor does: `<bos>`, the instruction, `"\n"`. Absent: a word
+    /// tokenizer over `model.vocabulary`.
     #[serde(default)]
     pub tokenizer: Option<PathBuf>,
+    /// The words of the word tokenizer used without `model.tokenizer`. Absent: GazeWorld's
+    /// vocabulary when the run draws on GazeWorld, else the words of the datasets'
+    /// instructions (written into the run's checkpoints, so they load on their own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vocabulary: Option<Vec<String>>,
+    /// The side of the square image the model takes, in pixels. Absent: GazeWorld's
+    /// render size, `world.image_size`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image_size: Option<u32>,
 }
 
 /// The starting point of the intention tokens' embedding table.
@@ -258,6 +267,8 @@ impl Default for ModelConfig {
             size: ModelSize::default(),
             intention_label_sigma_px: 0.0,
             tokenizer: None,
+            vocabulary: None,
+            image_size: None,
         }
     }
 }
@@ -303,7 +314,7 @@ pub struct DataConfig {
     /// The paper post-trains on "a small amount of robot data and large-scale human data"
     /// that gives "diverse supervision across object categories, object positions, and
     /// scenes"; 0 = on-task clips only (50 scenes in the ablation, which 400 steps fit at
-    /// the cost of the held-out intention: docs/NOTES.md, session 14).
+    /// the cost of the held-out intention: the lab notebook, 2026-12-17).
     #[serde(default)]
     pub posttrain_wild_share: f64,
     /// Datasets on disk in place of GazeWorld's demonstrations, per role (absent roles
@@ -341,18 +352,18 @@ pub struct TrainConfig {
     /// Gaze-first steps before pre-training: only the intention loss (weight 1, the action
     /// expert not run), only on the intention frames of the in-the-wild clips (eyes on
     /// the named object, hand at rest). Under the joint loss a deep decoder stays on the
-    /// "look at the plate" plateau for thousands of steps (docs/NOTES.md, session 7).
+    /// "look at the plate" plateau for thousands of steps (the lab notebook, 2026-12-15).
     #[serde(default)]
     pub grounding_steps: usize,
     /// Batch size of the grounding phase (absent = `batch_size`). Leaving the plateau
     /// takes optimiser steps more than samples, so smaller grounding batches buy steps
-    /// (docs/NOTES.md, session 9).
+    /// (the lab notebook, 2026-12-15).
     #[serde(default)]
     pub grounding_batch_size: Option<usize>,
     /// Where the grounding phase's cosine ends (absent = `min_learning_rate`; equal to
     /// `learning_rate` = a constant rate after warm-up). A constant 1e-3 left the plateau
     /// at 750 steps and reached 4.3% error at 2,000, against 9.9% for the cosine to 1e-4
-    /// (docs/NOTES.md, session 9).
+    /// (the lab notebook, 2026-12-15).
     #[serde(default)]
     pub grounding_min_learning_rate: Option<f64>,
     /// Pre-training steps on in-the-wild human data (0 = no pre-training).
@@ -796,6 +807,12 @@ impl Validate for ExperimentConfig {
 }
 
 impl ExperimentConfig {
+    /// The side of the square image the model takes: `model.image_size`, else
+    /// `world.image_size`.
+    pub fn image_size(&self) -> u32 {
+        self.model.image_size.unwrap_or(self.world.image_size)
+    }
+
     /// Each training phase must find data for the sources it mixes: pre-training reads
     /// in-the-wild human clips; post-training mixes on-task human clips and robot demos
     /// at `data.human_fraction`.

@@ -47,6 +47,29 @@ pub trait SampleSource: Send + Debug {
     }
 }
 
+/// A role a run never draws from: no episodes.
+#[derive(Debug, Clone)]
+pub struct EmptySource {
+    pub what: String,
+}
+
+impl SampleSource for EmptySource {
+    fn describe(&self) -> String {
+        format!("{} (none: the run never draws from it)", self.what)
+    }
+
+    fn episode_lengths(&self) -> Vec<usize> {
+        Vec::new()
+    }
+
+    fn sample(&mut self, episode: usize, frame: usize, _horizon: usize) -> Result<Sample> {
+        Err(crate::CoreError::invalid(format!(
+            "{}: asked for frame {frame} of episode {episode}, and it has no episodes",
+            self.describe()
+        )))
+    }
+}
+
 /// Every (episode, frame) pair of `source`, in order.
 pub fn all_frames(source: &dyn SampleSource) -> Vec<(usize, usize)> {
     source

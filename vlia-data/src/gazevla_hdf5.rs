@@ -190,6 +190,19 @@ impl SampleSource for GazeVlaClipSource {
     }
 }
 
+/// The instruction of every clip under `root` (a folder of clips or one clip file), read
+/// without the frames.
+pub fn instructions(root: &Path) -> Result<Vec<String>> {
+    clip_files(root)?
+        .iter()
+        .map(|path| {
+            let file = hdf5::File::open(path)
+                .map_err(|e| DataError::invalid(path, "file", e.to_string()))?;
+            read_text(&file).map_err(|m| DataError::invalid(path, "text", m))
+        })
+        .collect()
+}
+
 fn clip_files(root: &Path) -> Result<Vec<PathBuf>> {
     if root.is_file() {
         return Ok(vec![root.to_path_buf()]);

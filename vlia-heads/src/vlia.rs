@@ -430,7 +430,7 @@ impl Vlia {
     /// fork records a `to_device` node on each parameter, and on a parameter that never
     /// takes part in a backward pass (the expert's, in grounding) these nodes pile up:
     /// each grounding step was slower than the last (123 down to 44 samples/s over 500
-    /// steps on two threads, docs/NOTES.md, session 8).
+    /// steps on two threads, the lab notebook, 2026-12-15).
     pub fn fork_for_loss(&self, settings: &VliaSettings, device: &Device) -> Vlia {
         if settings.trains_actions() {
             return self.clone().fork(device);

@@ -11,7 +11,10 @@ use vlia_core::Registry;
 use vlia_core::config::ExperimentConfig;
 use vlia_core::config_load::parse_config;
 
-use crate::error::{ExperimentError, Result};
+use vlia_train::error::{Result, RunError};
+
+use super::comparisons::ComparisonSpec;
+use super::gates::GateSpec;
 
 /// `[ablation]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -25,6 +28,12 @@ pub struct AblationHeader {
     /// One-line description for the results page.
     #[serde(default)]
     pub description: String,
+    /// Bounds a variant's metrics must meet (`[[ablation.gates]]`).
+    #[serde(default)]
+    pub gates: Vec<GateSpec>,
+    /// Variants expected to succeed more often than others (`[[ablation.comparisons]]`).
+    #[serde(default)]
+    pub comparisons: Vec<ComparisonSpec>,
 }
 
 fn default_output_dir() -> PathBuf {
@@ -91,16 +100,16 @@ pub fn slug(name: &str) -> String {
 
 impl AblationConfig {
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| ExperimentError::file(path, e))?;
+        let text = std::fs::read_to_string(path).map_err(|e| RunError::file(path, e))?;
         Self::parse(&text, path)
     }
 
     /// Parses and checks ablation text; `path` names it in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
         let config: AblationConfig =
-            toml::from_str(text).map_err(|e| ExperimentError::file(path, format!("{e}")))?;
+            toml::from_str(text).map_err(|e| RunError::file(path, format!("{e}")))?;
         if config.variants.is_empty() {
-            return Err(ExperimentError::file(
+            return Err(RunError::file(
                 path,
                 "`[[variants]]`: list at least one variant",
             ));
@@ -108,7 +117,7 @@ impl AblationConfig {
         let mut seen = std::collections::BTreeSet::new();
         for v in &config.variants {
             if slug(&v.name).is_empty() || !seen.insert(slug(&v.name)) {
-                return Err(ExperimentError::file(
+                return Err(RunError::file(
                     path,
                     format!(
                         "variant `{}`: names must be unique and contain letters or digits",
@@ -116,6 +125,18 @@ impl AblationConfig {
                     ),
                 ));
             }
+        }
+        let names: Vec<&str> = config.variants.iter().map(|v| v.name.as_str()).collect();
+        let problems = config.ablation.gates.iter().map(|g| g.problem(&names));
+        let problems = problems.chain(
+            config
+                .ablation
+                .comparisons
+                .iter()
+                .map(|c| c.problem(&names)),
+        );
+        if let Some(problem) = problems.flatten().next() {
+            return Err(RunError::file(path, format!("[ablation]: {problem}")));
         }
         Ok(config)
     }
@@ -125,7 +146,7 @@ impl AblationConfig {
     pub fn preset<'a>(&'a self, requested: Option<&'a str>) -> Result<(&'a str, &'a toml::Table)> {
         let name = requested.unwrap_or(&self.ablation.default_preset);
         self.presets.get(name).map(|t| (name, t)).ok_or_else(|| {
-            ExperimentError::Invalid(format!(
+            RunError::Invalid(format!(
                 "no preset `{name}`; this ablation has: {}",
                 self.presets.keys().cloned().collect::<Vec<_>>().join(", ")
             ))
@@ -162,11 +183,11 @@ impl AblationConfig {
                 t.insert("pretrain_steps".into(), toml::Value::Integer(0));
             }
         }
-        let text = toml::to_string(&table).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+        let text = toml::to_string(&table).map_err(|e| RunError::Invalid(e.to_string()))?;
         let origin = format!("variant `{}` (base + preset + set)", variant.name);
         let config: ExperimentConfig = parse_config(&text, &origin, registry)?;
         if variant.pretrain && config.train.pretrain_steps == 0 {
-            return Err(ExperimentError::Invalid(format!(
+            return Err(RunError::Invalid(format!(
                 "variant `{}` asks for pre-training but train.pretrain_steps is 0 in its preset",
                 variant.name
             )));
@@ -193,6 +214,30 @@ mod tests {
         assert_eq!(base["train"]["batch_size"].as_integer(), Some(8));
         let head = base["model"]["intention_head"].as_table().unwrap();
         assert_eq!(head.len(), 1, "a `kind` table replaces: {head:?}");
+    }
+
+    #[test]
+    fn gates_and_comparisons_are_checked_on_load() {
+        let text = |extra: &str| {
+            format!(
+                "[ablation]\nname = \"a\"\ndefault_preset = \"q\"\n{extra}\n[base]\n[presets.q]\n[[variants]]\nname = \"ours\"\npretrain = false\n"
+            )
+        };
+        let path = Path::new("a.toml");
+        let good =
+            "[[ablation.gates]]\nvariant = \"ours\"\nmetric = \"success_id\"\nat_least = 0.5\n";
+        let parsed = AblationConfig::parse(&text(good), path).unwrap();
+        assert_eq!(parsed.ablation.gates.len(), 1);
+        let bad =
+            "[[ablation.comparisons]]\nbetter = \"ours\"\nthan = \"theirs\"\nsplits = [\"id\"]\n";
+        let message = AblationConfig::parse(&text(bad), path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.starts_with("a.toml: [ablation]: comparison"),
+            "{message}"
+        );
+        assert!(message.contains("no variant `theirs`"), "{message}");
     }
 
     #[test]

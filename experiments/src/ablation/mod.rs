@@ -2,7 +2,10 @@
 //! runner trains what is needed (variants that share a pre-training, or a whole training,
 //! share it), evaluates every variant on the same seeded trials and writes the table.
 
+pub mod comparisons;
 pub mod config;
+pub mod gates;
+pub mod metrics;
 pub mod plan;
 pub mod results;
 pub mod runner;

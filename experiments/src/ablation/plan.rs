@@ -9,9 +9,9 @@ use vlia_core::LayoutKind;
 use vlia_core::config::{ExperimentConfig, ModelConfig, RobotIntention};
 
 use crate::ablation::config::slug;
-use crate::error::{ExperimentError, Result};
-use crate::training::checkpoint;
-use crate::training::phase::steps_before_posttraining;
+use vlia_train::checkpoint;
+use vlia_train::error::{Result, RunError};
+use vlia_train::phase::steps_before_posttraining;
 
 /// One training run of the plan.
 #[derive(Clone, Debug, PartialEq)]
@@ -50,7 +50,7 @@ fn fnv1a(text: &str) -> u64 {
 }
 
 fn key(config: &ExperimentConfig) -> Result<String> {
-    serde_json::to_string(config).map_err(|e| ExperimentError::Invalid(e.to_string()))
+    serde_json::to_string(config).map_err(|e| RunError::Invalid(e.to_string()))
 }
 
 /// Settings that change nothing about the weights training produces.

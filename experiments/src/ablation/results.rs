@@ -11,11 +11,13 @@ use vlia_core::config::{
 };
 use vlia_sim::human_demo::ClipPhase;
 
+use crate::ablation::comparisons::{self, Comparison};
 use crate::ablation::config::AblationConfig;
-use crate::error::{ExperimentError, Result};
-use crate::evaluation::EvalReport;
-use crate::evaluation::closed_loop::SplitSummary;
-use crate::figures::{RateBar, grouped_rates};
+use crate::ablation::gates::{self, Gate};
+use vlia_eval::EvalReport;
+use vlia_eval::closed_loop::SplitSummary;
+use vlia_eval::figures::{RateBar, grouped_rates};
+use vlia_train::error::{Result, RunError};
 
 /// One evaluated variant.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -70,7 +72,7 @@ impl VariantSummary {
         let o = &report.offline;
         let intention = o.phase(ClipPhase::Intention.name());
         let all = o.phase("all");
-        let decoded = |g: Option<&crate::evaluation::offline::PhaseGaze>| {
+        let decoded = |g: Option<&vlia_eval::offline::PhaseGaze>| {
             g.and_then(|g| match config.model.intention_decode {
                 IntentionDecode::Argmax => g.argmax_pct,
                 IntentionDecode::Expected => g.expected_pct,
@@ -138,64 +140,6 @@ pub struct JobTiming {
     pub seconds: Option<f64>,
 }
 
-/// One learning gate of issue 9: a figure of the `ours` row against its target.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Gate {
-    pub what: String,
-    pub measured: Option<f64>,
-    /// "<= 5" or ">= 0.8".
-    pub target: String,
-    pub passed: bool,
-}
-
-/// The gates the `ours` row must pass (those of the quick preset, and ID success for
-/// any preset); an unmeasured figure fails its gate.
-pub fn gates(rows: &[VariantResult]) -> Vec<Gate> {
-    let Some(ours) = rows.iter().find(|v| v.name == "ours") else {
-        return Vec::new();
-    };
-    let m = &ours.summary;
-    let at_most = |what: &str, measured: Option<f64>, limit: f64| Gate {
-        what: what.to_string(),
-        measured,
-        target: format!("<= {limit}"),
-        passed: measured.is_some_and(|v| v <= limit),
-    };
-    let at_least = |what: &str, measured: Option<f64>, limit: f64| Gate {
-        what: what.to_string(),
-        measured,
-        target: format!(">= {limit}"),
-        passed: measured.is_some_and(|v| v >= limit),
-    };
-    let ratio = match (m.gaze_error_intention_pct, m.centre_guess_intention_pct) {
-        (Some(g), Some(c)) if c > 0.0 => Some(g / c),
-        _ => None,
-    };
-    vec![
-        at_most(
-            "gaze error on intention frames, % of the diagonal",
-            m.gaze_error_intention_pct,
-            5.0,
-        ),
-        at_most("gaze error on intention frames / centre guess", ratio, 0.4),
-        at_least(
-            "counterfactual following, share of scenes",
-            m.counterfactual_following,
-            0.8,
-        ),
-        at_most(
-            "intention transfer median, % of the diagonal",
-            m.transfer_median_pct,
-            8.0,
-        ),
-        at_least(
-            "ID success rate (the full preset's gate)",
-            m.success.get("success_id").copied().flatten(),
-            0.5,
-        ),
-    ]
-}
-
 /// `results.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct AblationResults {
@@ -208,8 +152,11 @@ pub struct AblationResults {
     pub jobs: usize,
     pub trainings: Vec<JobTiming>,
     pub variants: Vec<VariantResult>,
-    /// The learning gates of the `ours` row.
+    /// The `[[ablation.gates]]`, each passed or missed.
     pub gates: Vec<Gate>,
+    /// The `[[ablation.comparisons]]`, each with its one-sided Fisher exact p-value.
+    #[serde(default)]
+    pub comparisons: Vec<Comparison>,
 }
 
 const COLUMNS: [&str; 4] = ["ID", "OOD-Position", "OOD-Object", "OOD-Scene"];
@@ -353,14 +300,32 @@ fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
         ));
     }
     if !results.gates.is_empty() {
-        s.push_str("\nLearning gates of the `ours` row (issue 9; the ID-success gate belongs to the full preset):\n\n| gate | measured | target | |\n|---|---|---|---|\n");
+        s.push_str("\nLearning gates (`[[ablation.gates]]`):\n\n| variant | gate | measured | target | |\n|---|---|---|---|---|\n");
         for g in &results.gates {
             s.push_str(&format!(
-                "| {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {} | {} |\n",
+                g.variant,
                 g.what,
                 g.measured.map_or("n/a".to_string(), |v| format!("{v:.3}")),
                 g.target,
                 if g.passed { "passed" } else { "missed" }
+            ));
+        }
+    }
+    if !results.comparisons.is_empty() {
+        s.push_str("\nComparisons (`[[ablation.comparisons]]`): successes / trials pooled over the named splits, one-sided Fisher exact test that the first variant succeeds more often.\n\n| claim | variant | than | splits | successes | than | p |\n|---|---|---|---|---|---|---|\n");
+        for c in &results.comparisons {
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {}/{} | {}/{} | {} |\n",
+                c.claim,
+                c.better,
+                c.than,
+                c.splits.join(" + "),
+                c.better_rate.successes,
+                c.better_rate.trials,
+                c.than_rate.successes,
+                c.than_rate.trials,
+                c.p_value.map_or("n/a".to_string(), |p| format!("{p:.2e}"))
             ));
         }
     }
@@ -408,13 +373,13 @@ pub fn write(
         jobs,
         trainings: timing.to_vec(),
         variants: rows.to_vec(),
-        gates: gates(rows),
+        gates: gates::evaluate(&config.ablation.gates, rows),
+        comparisons: comparisons::evaluate(&config.ablation.comparisons, rows),
     };
     let md_path = root.join("results.md");
     let json_path = root.join("results.json");
     vlia_core::io::atomic_write(&md_path, markdown(&results, config).as_bytes())?;
-    let json =
-        serde_json::to_vec_pretty(&results).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let json = serde_json::to_vec_pretty(&results).map_err(|e| RunError::Invalid(e.to_string()))?;
     vlia_core::io::atomic_write(&json_path, &json)?;
     let bars: Vec<(String, Vec<RateBar>)> = rows
         .iter()
@@ -434,7 +399,7 @@ pub fn write(
         })
         .collect();
     let figures = root.join("figures");
-    std::fs::create_dir_all(&figures).map_err(|e| ExperimentError::file(&figures, e))?;
+    std::fs::create_dir_all(&figures).map_err(|e| RunError::file(&figures, e))?;
     grouped_rates(
         "closed-loop success (95% intervals)",
         &bars,

@@ -19,15 +19,15 @@ use crate::ablation::config::{AblationConfig, slug};
 use crate::ablation::plan::{TrainJob, VariantPlan, plan};
 use crate::ablation::results::{self, JobTiming, VariantResult, VariantSummary};
 use crate::ablation::scheduler::run_tasks;
-use crate::error::{ExperimentError, Result};
-use crate::evaluation::closed_loop::TABLE_SPLITS;
-use crate::evaluation::report::eval_weights;
-use crate::evaluation::{EvalOptions, evaluate};
-use crate::run_setup::{ProgressOutput, RunSetup};
-use crate::training::checkpoint;
-use crate::training::phase::total_steps;
-use crate::training::trainer::training_differences;
-use crate::training::{TrainOptions, train};
+use vlia_eval::closed_loop::TABLE_SPLITS;
+use vlia_eval::{EvalOptions, evaluate};
+use vlia_train::checkpoint;
+use vlia_train::error::{Result, RunError};
+use vlia_train::phase::total_steps;
+use vlia_train::trained_policy::eval_weights;
+use vlia_train::trainer::training_differences;
+use vlia_train::{ProgressOutput, RunSetup};
+use vlia_train::{TrainOptions, train};
 
 /// How to run an ablation.
 #[derive(Clone, Debug)]
@@ -81,7 +81,7 @@ fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Re
         let meta = checkpoint::read_meta(path)?;
         let changed = training_differences(&meta.config, &job.config);
         if !changed.is_empty() {
-            return Err(ExperimentError::file(
+            return Err(RunError::file(
                 &job.dir,
                 format!(
                     "holds a training of another config ({}; checkpoint vs plan): delete the folder (or choose another [ablation] name) to retrain",
@@ -125,6 +125,7 @@ fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Re
             threads: options.threads,
         },
     )?;
+    vlia_eval::figures::draw_run_loss_curve(&job.dir)?;
     Ok(Trained {
         model: pick(outcome.model, outcome.ema),
         stats: outcome.stats,
@@ -147,7 +148,7 @@ fn evaluate_variant(
 ) -> Result<VariantResult> {
     let setup = RunSetup::new(&variant.config, registry)?;
     let figure_dir = root.join("variants").join(slug(&variant.name));
-    std::fs::create_dir_all(&figure_dir).map_err(|e| ExperimentError::file(&figure_dir, e))?;
+    std::fs::create_dir_all(&figure_dir).map_err(|e| RunError::file(&figure_dir, e))?;
     let report = evaluate(
         &setup,
         &weights.model,
@@ -160,8 +161,7 @@ fn evaluate_variant(
             progress: options.progress.clone(),
         },
     )?;
-    let json =
-        serde_json::to_vec_pretty(&report).map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let json = serde_json::to_vec_pretty(&report).map_err(|e| RunError::Invalid(e.to_string()))?;
     vlia_core::io::atomic_write(&figure_dir.join("eval.json"), &json)?;
     Ok(VariantResult {
         name: variant.name.clone(),

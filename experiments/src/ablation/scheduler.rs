@@ -7,7 +7,7 @@
 
 use std::sync::{Condvar, Mutex};
 
-use crate::error::{ExperimentError, Result};
+use vlia_train::error::{Result, RunError};
 
 /// Where a task stands.
 enum Slot<T> {
@@ -20,7 +20,7 @@ enum Slot<T> {
 struct State<T> {
     slots: Vec<Slot<T>>,
     /// The first error by task index; set once a task fails, so no new task starts.
-    error: Option<(usize, ExperimentError)>,
+    error: Option<(usize, RunError)>,
 }
 
 impl<T: Clone> State<T> {
@@ -68,7 +68,7 @@ pub fn run_tasks<T: Clone + Send>(
         .enumerate()
         .find_map(|(i, deps)| deps.iter().find(|&&d| d >= n || d == i).map(|&d| (i, d)))
     {
-        return Err(ExperimentError::Invalid(format!(
+        return Err(RunError::Invalid(format!(
             "task {i} depends on task {d}, which is itself or does not exist ({n} tasks)"
         )));
     }
@@ -94,7 +94,7 @@ pub fn run_tasks<T: Clone + Send>(
                             // Waiting tasks, none ready, nothing that could make one ready.
                             s.error = Some((
                                 n,
-                                ExperimentError::Invalid(
+                                RunError::Invalid(
                                     "the ablation's tasks depend on each other in a cycle".into(),
                                 ),
                             ));
@@ -129,7 +129,7 @@ pub fn run_tasks<T: Clone + Send>(
         .into_iter()
         .map(|slot| match slot {
             Slot::Done(output) => Ok(output),
-            _ => Err(ExperimentError::Invalid(
+            _ => Err(RunError::Invalid(
                 "a task did not run because another one failed".into(),
             )),
         })
@@ -184,7 +184,7 @@ mod tests {
         let err = run_tasks(&after, 1, &|i, _: Vec<()>| {
             ran.lock().unwrap().push(i);
             if i == 0 {
-                Err(ExperimentError::Invalid("task 0 broke".into()))
+                Err(RunError::Invalid("task 0 broke".into()))
             } else {
                 Ok(())
             }

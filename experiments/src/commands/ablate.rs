@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use experiments::ablation::{AblationOptions, run as run_ablation};
-use experiments::run_setup::ProgressOutput;
 use vlia_core::{DeviceChoice, Registry};
+use vlia_train::ProgressOutput;
 
 pub fn run(
     registry: &Registry,

@@ -6,16 +6,16 @@
 use std::path::{Path, PathBuf};
 
 use experiments::ablation::results::VariantSummary;
-use experiments::evaluation::report::load_for_eval;
-use experiments::evaluation::{EvalOptions, EvalReport, evaluate};
-use experiments::figures::{CurveLine, CurvePanel, learning_curves};
-use experiments::run_setup::ProgressOutput;
-use experiments::training::checkpoint;
 use plotters::style::RGBColor;
 use serde::{Deserialize, Serialize};
 use vlia_core::{DeviceChoice, ExperimentConfig, Registry};
+use vlia_eval::figures::{CurveLine, CurvePanel, learning_curves};
+use vlia_eval::{EvalOptions, EvalReport, evaluate};
 use vlia_sim::scene::Split;
 use vlia_sim::sim::SimConfig;
+use vlia_train::ProgressOutput;
+use vlia_train::TrainedPolicy;
+use vlia_train::checkpoint;
 
 /// One evaluated checkpoint.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -65,7 +65,8 @@ pub fn run(registry: &Registry, config_path: &Path, device: DeviceChoice) -> Res
             Some(p) => p,
             None => {
                 eprintln!("[{}/{}] evaluating step {step}", i + 1, found.len());
-                let loaded = load_for_eval(path, &setup, &device);
+                let loaded = TrainedPolicy::load_into(path, setup.clone(), &device)
+                    .map(|t| (t.model, t.stats));
                 // A training still running in the folder prunes its periodic
                 // checkpoints; one that vanished since the listing is skipped, not fatal.
                 if loaded.is_err() && !path.exists() {

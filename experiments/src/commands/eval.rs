@@ -2,11 +2,11 @@
 
 use std::path::Path;
 
-use experiments::evaluation::report::load_for_eval;
-use experiments::evaluation::{EvalOptions, evaluate};
-use experiments::run_setup::ProgressOutput;
 use vlia_core::{DeviceChoice, Registry};
+use vlia_eval::{EvalOptions, evaluate};
 use vlia_sim::scene::Split;
+use vlia_train::ProgressOutput;
+use vlia_train::TrainedPolicy;
 
 pub fn run(
     registry: &Registry,
@@ -17,7 +17,9 @@ pub fn run(
 ) -> Result<(), String> {
     let (config, setup) = super::load_run(registry, config_path)?;
     let device = device.device().map_err(|e| e.to_string())?;
-    let (model, stats) = load_for_eval(checkpoint, &setup, &device).map_err(|e| e.to_string())?;
+    let (model, stats) = TrainedPolicy::load_into(checkpoint, setup.clone(), &device)
+        .map(|t| (t.model, t.stats))
+        .map_err(|e| e.to_string())?;
     let out_dir = config.run.output_dir.join(&config.run.name).join("eval");
     std::fs::create_dir_all(&out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
     let report = evaluate(

@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
-use experiments::training::lora::export_merged;
 use vlia_core::{DeviceChoice, Registry};
+use vlia_train::lora_export::export_merged;
 
 pub fn run(
     registry: &Registry,

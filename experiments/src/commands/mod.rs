@@ -15,8 +15,8 @@ pub mod train;
 
 use std::path::Path;
 
-use experiments::run_setup::RunSetup;
 use vlia_core::{ExperimentConfig, Registry, load_config};
+use vlia_train::RunSetup;
 
 /// Reads a config file and derives its run as `vlia train` does; every problem names
 /// the file (`check-config` and the commands that run a config share this).

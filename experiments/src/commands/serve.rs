@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
-use experiments::serve::{ServeOptions, open, server};
 use vlia_core::{DeviceChoice, Registry};
+use vlia_serve::{ServeOptions, open, server};
 
 pub fn run(
     registry: &Registry,

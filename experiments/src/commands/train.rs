@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
-use experiments::run_setup::ProgressOutput;
-use experiments::training::{TrainOptions, train};
 use vlia_core::{DeviceChoice, Registry};
+use vlia_train::ProgressOutput;
+use vlia_train::{TrainOptions, train};
 
 pub fn run(
     registry: &Registry,
@@ -29,6 +29,7 @@ pub fn run(
         },
     )
     .map_err(|e| e.to_string())?;
+    vlia_eval::figures::draw_run_loss_curve(&out_dir).map_err(|e| e.to_string())?;
     println!(
         "trained {} steps in {:.1} s; checkpoint {}; metrics {}; loss curve {}",
         outcome.steps_done,

@@ -1,10 +1,10 @@
 //! Set-up shared by integration tests that run GazeWorld through an experiment config.
 
-use experiments::run_setup::{ProgressOutput, RunSetup};
 use vlia_core::config::ExperimentConfig;
 use vlia_core::config_load::parse_config;
 use vlia_core::normalization::DatasetStats;
 use vlia_sim::world::GazeWorld;
+use vlia_train::{ProgressOutput, RunSetup};
 
 /// The run of config `text`: its setup, its generated world and the normalisation
 /// statistics of the world's training sources, as `vlia train` derives them.

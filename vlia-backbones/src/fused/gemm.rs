@@ -3,7 +3,7 @@
 //!
 //! Why by hand: the crate only offers that raw-pointer entry point, and no safe wrapper
 //! writes into a buffer the caller owns. faer's safe `matmul` is slower at this model's
-//! shapes (time ratio 0.84-1.97 against the `gemm` crate, docs/NOTES.md session 12). This
+//! shapes (time ratio 0.84-1.97 against the `gemm` crate, the lab notebook, 2026-12-15). This
 //! is the workspace's only `unsafe` code.
 #![allow(unsafe_code)]
 

@@ -6,7 +6,7 @@
 //! vector and then copies it into a 16-byte-aligned buffer (cubecl's `Bytes` takes the
 //! vector's declared alignment of 1 as unaligned), and the bias is a second pass. That
 //! copy and zeroing were 11-13% of a training step of the ablation's model, most of it
-//! in the linear layers (perf, docs/NOTES.md sessions 12 and 17). Here outputs are `Vec<f32>`s that
+//! in the linear layers (perf, the lab notebook, 2026-12-15 and 2026-12-17). Here outputs are `Vec<f32>`s that
 //! Burn takes over without a copy; the product is the same `gemm` crate call flex makes.
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;

@@ -8,7 +8,7 @@
 //! max / sub / exp / sum / div, the GELU from five products and a sigmoid), each a pass
 //! over memory with its own allocation and graph node, and the backward of `exp` and
 //! `sigmoid` recomputes the exponential. At `tiny`'s sizes these passes, not the matrix
-//! products, are most of a step (perf, docs/NOTES.md sessions 8-9). Here each is one pass
+//! products, are most of a step (perf, the lab notebook, 2026-12-15). Here each is one pass
 //! forward and one backward, with a single graph node.
 //!
 //! The fused path is taken for `f32` tensors on flex, with or without autodiff (the

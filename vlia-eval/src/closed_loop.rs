@@ -1,0 +1,178 @@
+//! Closed-loop success of a trained model in GazeWorld splits, and intention transfer:
+//! the gaze the model predicts on robot observations (which never carry gaze labels)
+//! against the projected position of the instructed object.
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+use vlia_core::gaze::gaze_error_percent;
+use vlia_core::normalization::DatasetStats;
+use vlia_core::{ImageSize, Policy};
+use vlia_heads::vlia::Vlia;
+use vlia_sim::eval::{ClosedLoopConfig, SplitResult, evaluate_split};
+use vlia_sim::scene::Split;
+use vlia_sim::world::GazeWorld;
+
+use vlia_train::RunSetup;
+use vlia_train::error::Result;
+use vlia_train::trained_policy::make_policy;
+
+use crate::interval::Rate;
+
+/// The splits of the paper's table, in its column order.
+pub const TABLE_SPLITS: [Split; 4] = [
+    Split::Id,
+    Split::OodPosition,
+    Split::OodObject,
+    Split::OodScene,
+];
+
+/// One split's outcome.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SplitSummary {
+    pub split: String,
+    pub success: Rate,
+    /// Episodes in which a gripper held the instructed object (a step before success).
+    pub grasp: Rate,
+    /// Median over episodes of the closest approach of a pinch point to the instructed
+    /// object before it was held, cm (grasps need < 3 cm): progress where successes are rare.
+    pub median_closest_approach_cm: f64,
+    /// Mean episode length in steps (30 per second).
+    pub mean_steps: f64,
+    /// How failed episodes ended, with counts.
+    pub failures: Vec<(String, usize)>,
+}
+
+/// Predicted gaze on robot observations against the instructed object.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TransferSummary {
+    /// Episodes scored (their first observation, before anything has moved).
+    pub episodes: usize,
+    pub mean_error_percent: f64,
+    pub median_error_percent: f64,
+    /// Share of episodes whose predicted gaze is within 10% of the diagonal of the object.
+    pub within_10_percent: f64,
+}
+
+/// Trials of `split` in the config.
+pub fn trials(setup: &RunSetup, split: Split) -> usize {
+    if split == Split::Id {
+        setup.config.eval.trials_id
+    } else {
+        setup.config.eval.trials_ood
+    }
+}
+
+/// Runs every trial of `splits`; `on_episode` is called after each episode.
+pub fn run_splits(
+    setup: &RunSetup,
+    model: &Vlia,
+    stats: &DatasetStats,
+    splits: &[Split],
+    cot: bool,
+    device: &Device,
+    on_episode: &mut dyn FnMut(),
+) -> Result<Vec<SplitResult>> {
+    let config = &setup.config;
+    let closed_loop = ClosedLoopConfig {
+        oracle_intention: config.eval.oracle_intention,
+        ..GazeWorld::closed_loop(&config.world)
+    };
+    let mut renderer = GazeWorld::renderer(&config.world)?;
+    let mut results = Vec::new();
+    for &split in splits {
+        let mut episode = 0u64;
+        let result = evaluate_split(
+            split,
+            trials(setup, split),
+            config.eval.seed,
+            &closed_loop,
+            &mut renderer,
+            &mut |_| {
+                on_episode();
+                episode += 1;
+                Ok(Box::new(make_policy(
+                    setup,
+                    model,
+                    stats,
+                    cot,
+                    device,
+                    config.eval.seed + episode,
+                )) as Box<dyn Policy>)
+            },
+        )?;
+        on_episode();
+        results.push(result);
+    }
+    Ok(results)
+}
+
+/// Success rates, episode lengths and failure reasons per split.
+pub fn summarise(results: &[SplitResult]) -> Vec<SplitSummary> {
+    results
+        .iter()
+        .map(|r| {
+            let mut failures: Vec<(String, usize)> = Vec::new();
+            for reason in r.episodes.iter().filter_map(|e| e.failure.as_ref()) {
+                match failures.iter_mut().find(|(f, _)| f == reason) {
+                    Some((_, n)) => *n += 1,
+                    None => failures.push((reason.clone(), 1)),
+                }
+            }
+            let grasps = r.episodes.iter().filter(|e| e.grasped_target).count();
+            let approaches: Vec<f64> = r
+                .episodes
+                .iter()
+                .map(|e| 100.0 * e.closest_approach_m)
+                .collect();
+            SplitSummary {
+                split: r.split.name().to_string(),
+                success: Rate::wilson(r.successes, r.trials()),
+                grasp: Rate::wilson(grasps, r.trials()),
+                median_closest_approach_cm: median(approaches).unwrap_or(f64::NAN),
+                mean_steps: r.episodes.iter().map(|e| e.steps as f64).sum::<f64>()
+                    / r.trials().max(1) as f64,
+                failures,
+            }
+        })
+        .collect()
+}
+
+/// Intention transfer over the first query of every episode (`None` when the policy
+/// predicted no gaze, e.g. with CoT off).
+pub fn transfer(results: &[SplitResult], size: ImageSize) -> Option<TransferSummary> {
+    let errors: Vec<f64> = results
+        .iter()
+        .flat_map(|r| r.episodes.iter())
+        .filter_map(|e| e.intention.first())
+        .filter_map(|record| {
+            record
+                .oracle
+                .target
+                .map(|t| f64::from(gaze_error_percent(record.predicted, t, size)))
+        })
+        .collect();
+    if errors.is_empty() {
+        return None;
+    }
+    let n = errors.len();
+    Some(TransferSummary {
+        episodes: n,
+        mean_error_percent: errors.iter().sum::<f64>() / n as f64,
+        within_10_percent: errors.iter().filter(|&&e| e <= 10.0).count() as f64 / n as f64,
+        median_error_percent: median(errors)?,
+    })
+}
+
+/// The median of `values` (`None` when empty).
+pub fn median(mut values: Vec<f64>) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    Some(if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    })
+}

@@ -1,0 +1,321 @@
+//! Charts with axes and labels (plotters, with the DejaVu font bundled by the `dejavu`
+//! crate so that no system font is needed): the loss curve of a training, the success
+//! rates of an ablation, and learning curves of held-out metrics.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+use vlia_train::Phase;
+use vlia_train::error::{Result, RunError};
+use vlia_train::metrics_log::{self, StepRecord};
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        // The bundled font is a valid TTF; failure would only mean unlabelled charts.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+}
+
+/// The boxed legend of every chart here.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    font_size: u32,
+) -> std::result::Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", font_size))
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
+fn plot_error(path: &Path) -> impl Fn(String) -> RunError + '_ {
+    move |e| RunError::file(path, format!("cannot draw the chart: {e}"))
+}
+
+/// The loss curve of the training run in `run_dir` (its `metrics.jsonl`), drawn as
+/// `run_dir/loss_curve.png`; `None` when the run logged no step yet.
+pub fn draw_run_loss_curve(run_dir: &Path) -> Result<Option<std::path::PathBuf>> {
+    let records = metrics_log::read(&run_dir.join("metrics.jsonl"))?;
+    if records.is_empty() {
+        return Ok(None);
+    }
+    let path = run_dir.join("loss_curve.png");
+    loss_curve(&records, &path)?;
+    Ok(Some(path))
+}
+
+/// Total, action and intention losses against the step, with the starts of pre- and
+/// post-training marked (grounding has no action loss: it shows as 0).
+pub fn loss_curve(records: &[StepRecord], path: &Path) -> Result<()> {
+    register_font();
+    let err = plot_error(path);
+    type Series = (&'static str, RGBColor, fn(&StepRecord) -> f64);
+    let series: [Series; 3] = [
+        ("total", BLACK, |r| f64::from(r.loss)),
+        ("action (flow matching)", BLUE, |r| f64::from(r.action_loss)),
+        ("intention (CE)", RED, |r| f64::from(r.intent_loss)),
+    ];
+    // A linear axis from 0 to the largest value, so that every tick is labelled.
+    let lo = 0.0;
+    let largest = records
+        .iter()
+        .map(|r| f64::from(r.loss.max(r.action_loss).max(r.intent_loss)))
+        .fold(0.0, f64::max);
+    let hi = if largest.is_finite() && largest > 0.0 {
+        largest
+    } else {
+        1.0
+    };
+    let last = records.last().map_or(1, |r| r.step + 1);
+    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("training losses", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0..last, lo..hi * 1.05)
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("step")
+        .y_desc("loss")
+        .y_labels(10)
+        .light_line_style(WHITE)
+        .y_label_formatter(&|v| format!("{v:.2}"))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    // Smooth over a window so the trend is readable; the JSONL keeps every step.
+    let window = (records.len() / 100).max(1);
+    for (name, colour, value) in &series {
+        let points: Vec<(usize, f64)> = records
+            .chunks(window)
+            .map(|c| {
+                let mean = c.iter().map(*value).sum::<f64>() / c.len() as f64;
+                (c[c.len() / 2].step, mean)
+            })
+            .collect();
+        let colour = *colour;
+        chart
+            .draw_series(LineSeries::new(points, colour.stroke_width(2)))
+            .map_err(|e| err(e.to_string()))?
+            .label(*name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+    }
+    let phase_starts = [
+        (
+            Phase::Pretrain,
+            "pre-training starts",
+            RGBColor(200, 120, 0),
+        ),
+        (
+            Phase::Posttrain,
+            "post-training starts",
+            RGBColor(0, 150, 0),
+        ),
+    ];
+    for (phase, label, colour) in phase_starts {
+        let Some(first) = records
+            .iter()
+            .find(|r| r.phase == phase)
+            .filter(|r| r.step > 0)
+        else {
+            continue;
+        };
+        let x = first.step;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(x, lo), (x, hi * 1.05)],
+                colour.stroke_width(2),
+            )))
+            .map_err(|e| err(e.to_string()))?
+            .label(label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+    }
+    draw_legend(&mut chart, SeriesLabelPosition::LowerLeft, 14).map_err(&err)?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+/// One bar of a grouped bar chart: a rate with its 95% interval.
+#[derive(Clone, Debug)]
+pub struct RateBar {
+    pub rate: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// Grouped bars: one group per row (variant), one bar per column (split), with
+/// interval whiskers.
+pub fn grouped_rates(
+    title: &str,
+    rows: &[(String, Vec<RateBar>)],
+    columns: &[&str],
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let err = plot_error(path);
+    let colours = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
+    let groups = rows.len().max(1);
+    let root = BitMapBackend::new(path, (160 * groups as u32 + 200, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(70)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..groups as f64, 0.0..1.05)
+        .map_err(|e| err(e.to_string()))?;
+    let labels: Vec<String> = rows.iter().map(|(n, _)| n.clone()).collect();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(groups * 2 + 1)
+        .x_label_formatter(&|x| {
+            let i = x.floor() as usize;
+            if (x - i as f64 - 0.5).abs() < 1e-6 && i < labels.len() {
+                labels[i].clone()
+            } else {
+                String::new()
+            }
+        })
+        .y_desc("success rate")
+        .y_labels(11)
+        .light_line_style(WHITE)
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    let width = 0.8 / columns.len().max(1) as f64;
+    for (c, column) in columns.iter().enumerate() {
+        let colour = colours[c % colours.len()];
+        let bars = rows.iter().enumerate().filter_map(|(g, (_, bars))| {
+            bars.get(c).map(|b| {
+                let x0 = g as f64 + 0.1 + c as f64 * width;
+                Rectangle::new([(x0, 0.0), (x0 + width * 0.9, b.rate)], colour.filled())
+            })
+        });
+        chart
+            .draw_series(bars)
+            .map_err(|e| err(e.to_string()))?
+            .label(*column)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
+        let whiskers = rows.iter().enumerate().filter_map(|(g, (_, bars))| {
+            bars.get(c).map(|b| {
+                let x = g as f64 + 0.1 + c as f64 * width + width * 0.45;
+                PathElement::new(vec![(x, b.low), (x, b.high)], BLACK.stroke_width(1))
+            })
+        });
+        chart
+            .draw_series(whiskers)
+            .map_err(|e| err(e.to_string()))?;
+    }
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(&err)?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+/// One line of a learning-curve panel: (step, value) points.
+pub struct CurveLine {
+    pub name: String,
+    pub colour: RGBColor,
+    pub points: Vec<(usize, f64)>,
+}
+
+/// One panel of [`learning_curves`]: a title, the y axis and its lines.
+pub struct CurvePanel {
+    pub title: String,
+    pub y_desc: String,
+    pub lines: Vec<CurveLine>,
+}
+
+/// Held-out metrics against the training step, one panel above the other.
+pub fn learning_curves(panels: &[CurvePanel], path: &Path) -> Result<()> {
+    register_font();
+    let err = plot_error(path);
+    let last = panels
+        .iter()
+        .flat_map(|p| p.lines.iter().flat_map(|l| l.points.iter().map(|p| p.0)))
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    let root =
+        BitMapBackend::new(path, (900, 330 * panels.len().max(1) as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    for (panel, area) in panels
+        .iter()
+        .zip(root.split_evenly((panels.len().max(1), 1)))
+    {
+        let hi = panel
+            .lines
+            .iter()
+            .flat_map(|l| l.points.iter().map(|p| p.1))
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max);
+        let hi = if hi > 0.0 { hi * 1.1 } else { 1.0 };
+        let mut chart = ChartBuilder::on(&area)
+            .caption(&panel.title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0..last, 0.0..hi)
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("training step")
+            .y_desc(&panel.y_desc)
+            .light_line_style(WHITE)
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        for line in &panel.lines {
+            let colour = line.colour;
+            let points: Vec<(usize, f64)> = line
+                .points
+                .iter()
+                .copied()
+                .filter(|p| p.1.is_finite())
+                .collect();
+            chart
+                .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
+                .map_err(|e| err(e.to_string()))?
+                .label(line.name.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            chart
+                .draw_series(
+                    points
+                        .into_iter()
+                        .map(|p| Circle::new(p, 3, colour.filled())),
+                )
+                .map_err(|e| err(e.to_string()))?;
+        }
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(&err)?;
+    }
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}

@@ -1,0 +1,273 @@
+//! An openpi-style observation (a msgpack map) read into a VLIA [`Observation`], every
+//! field checked with a message that names it: `images/<key>` (uint8, CHW or HWC),
+//! `state` (the embodiment's native proprioception), `prompt`, optional `embodiment`
+//! and optional `gaze` (a pixel of the request's image to steer with).
+
+use rmpv::Value;
+use vlia_core::{GazePoint, Image, ImageSize, Observation};
+
+use super::letterbox::Letterbox;
+use super::numpy_msgpack::{NdArray, as_number, as_text, get, key_name};
+
+/// One embodiment the server accepts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ServedEmbodiment {
+    pub name: String,
+    pub state_dim: usize,
+    pub action_dim: usize,
+}
+
+/// What the server accepts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ServeSpec {
+    /// The model's input size; other sizes are letterboxed to it.
+    pub image_size: ImageSize,
+    /// The key under `images` of the camera the model sees (the head camera).
+    pub image_key: String,
+    pub embodiments: Vec<ServedEmbodiment>,
+    /// Used when a request names none.
+    pub default_embodiment: String,
+}
+
+/// A checked request.
+#[derive(Clone, Debug)]
+pub struct Request {
+    /// The model's view: letterboxed image, steering gaze in model pixels.
+    pub observation: Observation,
+    pub letterbox: Letterbox,
+}
+
+/// Reads a decoded request frame.
+pub fn parse(value: &Value, spec: &ServeSpec) -> Result<Request, String> {
+    let Value::Map(map) = value else {
+        return Err("the request must be a msgpack map (a dict of observations)".into());
+    };
+    let embodiment = match get(map, "embodiment") {
+        None | Some(Value::Nil) => spec.default_embodiment.clone(),
+        Some(v) => as_text(v)
+            .ok_or("`embodiment` must be a string")?
+            .to_string(),
+    };
+    let served = spec
+        .embodiments
+        .iter()
+        .find(|e| e.name == embodiment)
+        .ok_or_else(|| {
+            format!(
+                "unknown embodiment `{embodiment}`; this checkpoint serves: {}",
+                spec.embodiments
+                    .iter()
+                    .map(|e| e.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
+
+    let (image, letterbox) = read_image(map, spec)?;
+    let state = read_state(map, served)?;
+    let instruction = match get(map, "prompt") {
+        Some(v) => as_text(v).ok_or("`prompt` must be a string")?.to_string(),
+        None => return Err("missing key `prompt` (the instruction, a string)".into()),
+    };
+    let intention = match get(map, "gaze") {
+        None | Some(Value::Nil) => None,
+        Some(v) => Some(read_gaze(v, &letterbox)?),
+    };
+    Ok(Request {
+        observation: Observation {
+            image: letterbox.apply(&image),
+            instruction,
+            embodiment,
+            state,
+            intention,
+        },
+        letterbox,
+    })
+}
+
+fn read_image(map: &[(Value, Value)], spec: &ServeSpec) -> Result<(Image, Letterbox), String> {
+    let key = &spec.image_key;
+    let Some(Value::Map(images)) = get(map, "images") else {
+        return Err(format!(
+            "missing key `images` (a dict of camera images holding `{key}`)"
+        ));
+    };
+    let value = get(images, key).ok_or_else(|| {
+        let sent: Vec<_> = images.iter().filter_map(|(k, _)| key_name(k)).collect();
+        format!(
+            "missing image `images/{key}` (the head camera; `vlia serve --image-key` names another); the request has: {}",
+            sent.join(", ")
+        )
+    })?;
+    let what = format!("`images/{key}`");
+    let array = NdArray::from_value(value)
+        .map_err(|e| format!("{what}: {e}"))?
+        .ok_or_else(|| format!("{what} must be a numpy array"))?;
+    let bytes = array.as_u8().map_err(|e| format!("{what}: {e}"))?;
+    // A shape with 3 at both ends (an image 3 pixels tall or wide) is read as CHW, the
+    // layout openpi's clients send.
+    let (height, width, chw) = match array.shape[..] {
+        [h, w, 3] if h != 3 => (h, w, false),
+        [3, h, w] => (h, w, true),
+        [h, w, 3] => (h, w, false),
+        _ => {
+            return Err(format!(
+                "{what} has shape {:?}; expected [3, H, W] (CHW) or [H, W, 3] (HWC)",
+                array.shape
+            ));
+        }
+    };
+    let size = ImageSize::new(
+        u32::try_from(width).map_err(|_| format!("{what} is too wide"))?,
+        u32::try_from(height).map_err(|_| format!("{what} is too tall"))?,
+    )
+    .map_err(|e| format!("{what}: {e}"))?;
+    let hwc = if chw {
+        let plane = height * width;
+        (0..plane)
+            .flat_map(|i| (0..3).map(move |c| bytes[c * plane + i]))
+            .collect()
+    } else {
+        bytes.to_vec()
+    };
+    let image = Image::new(size, hwc).map_err(|e| format!("{what}: {e}"))?;
+    Ok((image, Letterbox::new(size, spec.image_size)))
+}
+
+fn read_state(map: &[(Value, Value)], served: &ServedEmbodiment) -> Result<Vec<f32>, String> {
+    let value = get(map, "state").ok_or_else(|| {
+        format!(
+            "missing key `state` ({}'s native proprioception, {} values)",
+            served.name, served.state_dim
+        )
+    })?;
+    let array = NdArray::from_value(value)
+        .map_err(|e| format!("`state`: {e}"))?
+        .ok_or("`state` must be a numpy array")?;
+    let values = array.to_f32().map_err(|e| format!("`state`: {e}"))?;
+    if array.shape.len() != 1 || values.len() != served.state_dim {
+        return Err(format!(
+            "`state` has shape {:?}; {} takes [{}]",
+            array.shape, served.name, served.state_dim
+        ));
+    }
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(format!(
+            "`state[{i}]` is {}; states must be finite",
+            values[i]
+        ));
+    }
+    Ok(values)
+}
+
+/// A steering pixel in the request's image, moved into the model's.
+fn read_gaze(value: &Value, letterbox: &Letterbox) -> Result<GazePoint, String> {
+    let xy: Vec<f64> = match NdArray::from_value(value).map_err(|e| format!("`gaze`: {e}"))? {
+        Some(array) => array
+            .to_f32()
+            .map_err(|e| format!("`gaze`: {e}"))?
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+        None => match value {
+            Value::Array(items) => items
+                .iter()
+                .map(as_number)
+                .collect::<Option<_>>()
+                .ok_or("`gaze` must hold two numbers, x and y in pixels")?,
+            _ => return Err("`gaze` must be [x, y] in pixels of the request's image".into()),
+        },
+    };
+    let [x, y] = xy[..] else {
+        return Err(format!(
+            "`gaze` has {} values; expected [x, y] in pixels",
+            xy.len()
+        ));
+    };
+    let source = letterbox.source;
+    if !(x.is_finite() && y.is_finite())
+        || x < 0.0
+        || y < 0.0
+        || x > f64::from(source.width)
+        || y > f64::from(source.height)
+    {
+        return Err(format!(
+            "`gaze` ({x}, {y}) is not a pixel of the {}x{} image",
+            source.width, source.height
+        ));
+    }
+    Ok(letterbox.to_model(GazePoint::new(x as f32, y as f32)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::numpy_msgpack::{decode, encode};
+
+    fn spec(size: u32) -> ServeSpec {
+        ServeSpec {
+            image_size: ImageSize::new(size, size).unwrap(),
+            image_key: "cam_high".into(),
+            embodiments: vec![ServedEmbodiment {
+                name: "aloha".into(),
+                state_dim: 14,
+                action_dim: 14,
+            }],
+            default_embodiment: "aloha".into(),
+        }
+    }
+
+    /// A frame packed by openpi-client's own `msgpack_numpy` (tests/fixtures/make_openpi_frame.py):
+    /// byte-string array keys, a CHW uint8 camera, a float64 state, a numpy scalar.
+    #[test]
+    fn reads_the_frame_openpi_client_packs() {
+        let frame = include_bytes!("../tests/fixtures/openpi_frame.msgpack");
+        let request = parse(&decode(frame).unwrap(), &spec(6)).unwrap();
+        let obs = &request.observation;
+        assert_eq!(obs.instruction, "put the red cube on the plate");
+        assert_eq!(obs.embodiment, "aloha");
+        let expected_state: Vec<f32> = (0..14)
+            .map(|i| (-1.0 + 2.0 * i as f64 / 13.0) as f32)
+            .collect();
+        assert_eq!(obs.state, expected_state);
+        // 6x4 into 6x6: one black row above and below.
+        assert_eq!(request.letterbox.offset, (0, 1));
+        // CHW value at (c, y, x) was (c*24 + y*6 + x) * 5 % 256; its HWC place is row
+        // y + 1 of the letterboxed image.
+        let (c, y, x) = (2usize, 3usize, 4usize);
+        let got = obs.image.data()[((y + 1) * 6 + x) * 3 + c];
+        assert_eq!(got, ((c * 24 + y * 6 + x) * 5 % 256) as u8);
+        let gaze = obs.intention.unwrap();
+        assert!(
+            (gaze.x - 2.5).abs() < 1e-6 && (gaze.y - 2.5).abs() < 1e-6,
+            "{gaze:?}"
+        );
+    }
+
+    #[test]
+    fn chw_and_hwc_cameras_give_the_same_observation() {
+        let (w, h) = (5usize, 4usize);
+        let hwc: Vec<u8> = (0..w * h * 3).map(|i| (i * 11 % 256) as u8).collect();
+        let chw: Vec<u8> = (0..3)
+            .flat_map(|c| (0..w * h).map(move |p| (c, p)))
+            .map(|(c, p)| hwc[p * 3 + c])
+            .collect();
+        let request = |camera: NdArray| {
+            let value = Value::Map(vec![
+                (
+                    Value::from("images"),
+                    Value::Map(vec![(Value::from("cam_high"), camera.to_value())]),
+                ),
+                (
+                    Value::from("state"),
+                    NdArray::from_f32(vec![14], &[0.0; 14]).to_value(),
+                ),
+                (Value::from("prompt"), Value::from("lift the cube")),
+            ]);
+            parse(&decode(&encode(&value)).unwrap(), &spec(5)).unwrap()
+        };
+        let a = request(NdArray::from_u8(vec![h, w, 3], hwc));
+        let b = request(NdArray::from_u8(vec![3, h, w], chw));
+        assert_eq!(a.observation.image, b.observation.image);
+    }
+}

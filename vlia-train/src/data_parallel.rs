@@ -1,0 +1,173 @@
+//! One training step's losses and gradients on several threads of one process: the batch
+//! is cut into contiguous shards, each thread runs a fork of the model on its shard, and
+//! the gradients are added before clipping and the optimiser step, so that clipping sees
+//! the whole batch's gradient and there is still one model, one EMA and one checkpoint.
+//!
+//! The random draws of the loss (intention dropout, flow noise and times) are drawn for
+//! the whole batch from the step's generator and then split, and each shard's losses are
+//! weighted by its share of the counted elements (`LossShare`), so the shards add up to
+//! the whole batch's losses: the thread count changes floating-point summation order
+//! only. One thread takes exactly the single-threaded path (bit-identical to a build
+//! without this module).
+//!
+//! Threads of one process rather than Burn's collective operations: on one CPU the
+//! replicas share the weights' memory (a fork only detaches the autodiff leaves) and the
+//! reduction is an addition of tensors in memory, which needs no communication layer.
+
+use std::ops::Range;
+
+use burn::optim::GradientsParams;
+use burn::prelude::*;
+use rand::rngs::StdRng;
+use vlia_core::grad_sum::add_gradients;
+use vlia_core::{Batch, UNIFIED_DIM};
+use vlia_heads::vlia::{LossDraws, LossShare, Vlia, VliaLoss, VliaSettings};
+
+use crate::RunSetup;
+use crate::error::{Result, RunError};
+
+/// A step's loss values (the whole batch's).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepLoss {
+    pub total: f32,
+    pub action: f32,
+    pub intent: f32,
+}
+
+impl StepLoss {
+    fn of(loss: &VliaLoss) -> Self {
+        StepLoss {
+            total: loss.total.clone().into_scalar::<f32>(),
+            action: loss.action.clone().into_scalar::<f32>(),
+            intent: loss.intent.clone().into_scalar::<f32>(),
+        }
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.total.is_finite() && self.action.is_finite() && self.intent.is_finite()
+    }
+}
+
+/// `size` samples cut into at most `workers` contiguous, non-empty shards whose sizes
+/// differ by at most one.
+pub fn shards(size: usize, workers: usize) -> Vec<Range<usize>> {
+    let n = workers.clamp(1, size.max(1));
+    let (base, extra) = (size / n, size % n);
+    let mut start = 0;
+    (0..n)
+        .map(|i| {
+            let len = base + usize::from(i < extra);
+            let range = start..start + len;
+            start += len;
+            range
+        })
+        .filter(|r| !r.is_empty())
+        .collect()
+}
+
+/// The losses and gradients of `model` (on the autodiff `device`) on `batch`, computed on
+/// `threads` threads.
+pub fn loss_and_gradients(
+    setup: &RunSetup,
+    model: &Vlia,
+    batch: &Batch,
+    settings: &VliaSettings,
+    rng: &mut StdRng,
+    threads: usize,
+    device: &Device,
+) -> Result<(StepLoss, GradientsParams)> {
+    let ranges = shards(batch.size, threads);
+    if ranges.len() <= 1 {
+        let inputs = setup.builder.inputs(batch, device)?;
+        let targets = setup.builder.targets(batch, device)?;
+        let loss = model.loss(&inputs, &targets, settings, rng);
+        let values = StepLoss::of(&loss);
+        let grads = GradientsParams::from_grads(loss.total.backward(), model);
+        return Ok((values, grads));
+    }
+    let draws = LossDraws::draw(
+        rng,
+        batch.size,
+        batch.horizon * UNIFIED_DIM,
+        settings.intention_dropout,
+    );
+    let labelled = setup.builder.head.tokens_per_intention() > 0;
+    let counts = |b: &Batch| {
+        let action: f64 = b.action_loss_mask.iter().map(|&v| f64::from(v)).sum();
+        let intent = if labelled {
+            b.gaze_mask.iter().filter(|&&v| v > 0.5).count() as f64
+        } else {
+            0.0
+        };
+        (action, intent)
+    };
+    let (batch_action, batch_intent) = counts(batch);
+    let mut work = Vec::with_capacity(ranges.len());
+    for range in &ranges {
+        let shard = batch.rows(range.clone())?;
+        let (action, intent) = counts(&shard);
+        let share = LossShare::of(action, batch_action, intent, batch_intent);
+        // A fork has fresh autodiff leaves (so each thread records its own graph) over
+        // the same weights, and the same parameter ids.
+        let replica = model.fork_for_loss(settings, device);
+        work.push((shard, draws.rows(range.clone()), share, replica));
+    }
+    let results: Vec<Result<(StepLoss, GradientsParams)>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = work
+            .into_iter()
+            .map(|(shard, draws, share, replica)| {
+                scope.spawn(move || -> Result<(StepLoss, GradientsParams)> {
+                    let inputs = setup.builder.inputs(&shard, device)?;
+                    let targets = setup.builder.targets(&shard, device)?;
+                    let loss = replica.loss_with(&inputs, &targets, settings, &draws, share);
+                    let values = StepLoss::of(&loss);
+                    let grads = GradientsParams::from_grads(loss.total.backward(), &replica);
+                    Ok((values, grads))
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(RunError::Invalid(
+                        "a data-parallel training thread panicked".into(),
+                    ))
+                })
+            })
+            .collect()
+    });
+    let mut total: Option<(StepLoss, GradientsParams)> = None;
+    for result in results {
+        let (values, grads) = result?;
+        total = Some(match total {
+            None => (values, grads),
+            Some((sum, mut into)) => {
+                add_gradients(model, &mut into, grads);
+                (
+                    StepLoss {
+                        total: sum.total + values.total,
+                        action: sum.action + values.action,
+                        intent: sum.intent + values.intent,
+                    },
+                    into,
+                )
+            }
+        });
+    }
+    total.ok_or_else(|| RunError::Invalid("an empty batch has no loss".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_cover_the_batch_evenly() {
+        assert_eq!(shards(32, 2), vec![0..16, 16..32]);
+        assert_eq!(shards(7, 3), vec![0..3, 3..5, 5..7]);
+        assert_eq!(shards(2, 8), vec![0..1, 1..2]);
+        assert_eq!(shards(5, 1), vec![0..5]);
+        assert_eq!(shards(5, 0), vec![0..5]);
+    }
+}

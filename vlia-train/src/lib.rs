@@ -1,0 +1,34 @@
+//! Training VLIA models: what a run derives from its config ([`RunSetup`]), the phases
+//! (grounding, pre-training, post-training), the training loop with its data-parallel
+//! threads, EMA and metrics log, checkpoints, LoRA, the run lock, and
+//! [`TrainedPolicy`], the one way from a checkpoint to a policy.
+
+pub mod batches;
+pub mod checkpoint;
+pub mod data_parallel;
+pub mod ema;
+pub mod error;
+pub mod human_frames;
+pub mod lora;
+pub mod lora_export;
+pub mod metrics_log;
+pub mod phase;
+pub mod prefetch;
+pub mod progress;
+pub mod run_lock;
+pub mod run_setup;
+pub mod step_rng;
+pub mod trained_policy;
+pub mod trainer;
+
+pub use error::{Result, RunError};
+pub use phase::Phase;
+pub use progress::ProgressOutput;
+pub use run_setup::RunSetup;
+pub use trained_policy::TrainedPolicy;
+pub use trainer::{TrainOptions, TrainOutcome, train};
+
+/// The README's examples, compiled by `cargo test --doc`.
+#[cfg(doctest)]
+#[doc = include_str!("../../README.md")]
+pub struct ReadmeExamples;

@@ -4,12 +4,13 @@
 //!
 //! `cargo run --release -p experiments --example demo_scene_probe -- CONFIG CHECKPOINT`
 
-use vlia_core::{ExperimentConfig, load_config};
+use vlia_core::load_config;
 use vlia_sim::eval::run_episode;
 use vlia_sim::scene::{Scene, Split};
 use vlia_sim::world::GazeWorld;
 use vlia_train::RunSetup;
 use vlia_train::TrainedPolicy;
+use vlia_train::config::ExperimentConfig;
 use vlia_train::trained_policy::make_policy;
 
 fn main() -> Result<(), String> {

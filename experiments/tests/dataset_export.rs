@@ -10,9 +10,10 @@ use std::sync::Arc;
 
 use vlia_core::data_sources::DatasetSourceConfig;
 use vlia_core::sample_source::SampleSource;
-use vlia_core::{Embodiment, ExperimentConfig, LayoutKind, parse_config};
+use vlia_core::{Embodiment, LayoutKind, parse_config};
 use vlia_data::lerobot::LeRobotSource;
 use vlia_sim::world::GazeWorld;
+use vlia_train::config::ExperimentConfig;
 
 /// A smoke-sized run: 2 + 3 + 2 demonstrations, 8 + 8 steps.
 fn config_text(name: &str, out: &Path, sources: &str) -> String {

@@ -11,9 +11,10 @@ use std::sync::OnceLock;
 
 use burn::prelude::Device;
 use experiments::ablation::config::AblationConfig;
-use vlia_core::{ExperimentConfig, Registry, parse_config};
+use vlia_core::{Registry, parse_config};
 use vlia_train::RunSetup;
 use vlia_train::checkpoint;
+use vlia_train::config::ExperimentConfig;
 use vlia_train::trained_policy::meaning_mismatches;
 
 /// The config whose model the checkpoint target loads into (and that wrote its seeds).

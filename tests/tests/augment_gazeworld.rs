@@ -6,9 +6,9 @@
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_core::augment::{AugmentConfig, Augmentation};
-use vlia_core::config::WorldConfig;
 use vlia_core::{GazePoint, Image, LayoutKind};
 use vlia_embodiments::aloha::Aloha;
+use vlia_sim::config::WorldConfig;
 use vlia_sim::world::{GazeWorld, Source};
 
 /// Mean RGB of the 3x3 pixels around `p`.

@@ -6,9 +6,9 @@ use std::sync::Arc;
 use vlia_core::action_layout::{zero_pad, zero_unpad};
 use vlia_core::embodiment::check_native_len;
 use vlia_core::{
-    ActionMask, Embodiment, ExperimentConfig, JointSpec, LayoutKind, Registry, Result,
-    UnifiedVector, parse_config,
+    ActionMask, Embodiment, JointSpec, LayoutKind, Registry, Result, UnifiedVector, parse_config,
 };
+use vlia_train::ExperimentConfig;
 
 /// A single 5-DoF arm with a gripper (6 native values), as a user would write it.
 #[derive(Debug)]

@@ -2,9 +2,9 @@
 //! features of each bin's point (at the token embeddings' scale); the default stays random.
 
 use burn::prelude::*;
-use vlia_core::ExperimentConfig;
 use vlia_core::config_load::parse_config;
 use vlia_train::RunSetup;
+use vlia_train::config::ExperimentConfig;
 
 fn table(embedding: &str) -> (Vec<f32>, RunSetup) {
     let text = format!(

@@ -10,8 +10,8 @@
 use std::path::Path;
 
 use burn::prelude::Device;
-use vlia_core::ExperimentConfig;
 use vlia_core::config_load::parse_config;
+use vlia_train::config::ExperimentConfig;
 use vlia_train::metrics_log::{self, StepRecord};
 use vlia_train::{Phase, TrainOptions, train};
 use vlia_train::{ProgressOutput, RunSetup};

@@ -12,7 +12,7 @@ use std::path::Path;
 
 use burn::module::Param;
 use burn::prelude::*;
-use vlia_core::config_diff::value_differences;
+use vlia_core::config_diff::differences;
 
 use crate::error::{BackboneError, Result};
 use crate::gemma::{Gemma, GemmaAttention, GemmaMlp};
@@ -309,7 +309,7 @@ pub fn load_hf_paligemma_into(
 ) -> Result<PaliGemma> {
     let config_path = dir.join("config.json");
     let config = read_hf_config(&config_path)?;
-    let differences = value_differences(&config.model, sizes);
+    let differences = differences(&config.model, sizes);
     if !differences.is_empty() {
         let listed: Vec<String> = differences.iter().map(ToString::to_string).collect();
         return Err(BackboneError::BadFile {

@@ -5,8 +5,6 @@
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 
-use vlia_core::config::ModelPreset;
-
 use crate::fused::linear::linear;
 use crate::gemma::{Gemma, GemmaConfig};
 use crate::kv_cache::KvCache;
@@ -53,16 +51,6 @@ impl PaliGemmaConfig {
         PaliGemmaConfig {
             vision: SiglipConfig::new(224, 14, 1152, 27, 4304, 16),
             decoder: GemmaConfig::new(257_216, 2048, 18, 16384, 8, 1, 256),
-        }
-    }
-
-    /// The preset named in a config (`paligemma-3b-224` keeps its own vocabulary).
-    pub fn from_preset(preset: ModelPreset, vocab_size: usize) -> Self {
-        match preset {
-            ModelPreset::Tiny => Self::tiny(vocab_size),
-            ModelPreset::Base => Self::base(vocab_size),
-            ModelPreset::Small => Self::small(vocab_size),
-            ModelPreset::PaliGemma3b224 => Self::paligemma_3b_224(),
         }
     }
 

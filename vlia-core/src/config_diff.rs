@@ -1,11 +1,9 @@
-//! Which keys two experiment configs disagree on, with both values: for refusing to
-//! resume or evaluate a checkpoint with a config that changes what its weights mean, and
-//! saying exactly what to fix.
+//! Which keys two configs disagree on, with both values: for refusing to resume or
+//! evaluate a checkpoint with a config that changes what its weights mean, and saying
+//! exactly what to fix.
 
 use serde::Serialize;
 use serde_json::Value;
-
-use crate::config::ExperimentConfig;
 
 /// One key on which two configs differ, values as TOML-like text (`absent` when unset).
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -22,14 +20,10 @@ impl std::fmt::Display for Difference {
     }
 }
 
-/// Every leaf key on which `left` and `right` differ, in key order. Lists (such as
-/// `embodiments`) are compared whole.
-pub fn differences(left: &ExperimentConfig, right: &ExperimentConfig) -> Vec<Difference> {
-    value_differences(left, right)
-}
-
-/// [`differences`] for any two values that serialise to objects (model sizes, say).
-pub fn value_differences<T: Serialize>(left: &T, right: &T) -> Vec<Difference> {
+/// Every leaf key on which `left` and `right` (two values that serialise to objects: whole
+/// experiment configs, model sizes) differ, in key order. Lists (such as `embodiments`)
+/// are compared whole.
+pub fn differences<T: Serialize>(left: &T, right: &T) -> Vec<Difference> {
     let as_value = |c: &T| serde_json::to_value(c).expect("configs serialise");
     let mut out = Vec::new();
     walk("", Some(&as_value(left)), Some(&as_value(right)), &mut out);
@@ -81,34 +75,51 @@ fn walk(path: &str, left: Option<&Value>, right: Option<&Value>, out: &mut Vec<D
 mod tests {
     use super::*;
 
+    #[derive(Clone, Serialize)]
+    struct Data {
+        delta_actions: bool,
+        fps: f64,
+    }
+
+    #[derive(Clone, Serialize)]
+    struct Config {
+        data: Data,
+        learning_rate: f64,
+        embodiments: Vec<String>,
+        tokenizer: Option<String>,
+    }
+
     #[test]
     fn differences_name_each_key_with_both_values() {
-        let a: ExperimentConfig = toml::from_str("[run]\nname = \"a\"\n").unwrap();
+        let a = Config {
+            data: Data {
+                delta_actions: true,
+                fps: 30.0,
+            },
+            learning_rate: 1e-4,
+            embodiments: vec!["aloha".into()],
+            tokenizer: None,
+        };
         assert!(differences(&a, &a).is_empty());
         let mut b = a.clone();
-        b.data.delta_actions = !a.data.delta_actions;
-        b.train.learning_rate = 0.5;
-        b.model.intention_head = crate::config::IntentionHeadConfig::None;
+        b.data.delta_actions = false;
+        b.learning_rate = 0.5;
+        b.embodiments.push("human_hands".into());
+        b.tokenizer = Some("t.json".into());
         let found = differences(&a, &b);
         let keys: Vec<&str> = found.iter().map(|d| d.key.as_str()).collect();
-        assert!(keys.contains(&"data.delta_actions"), "{keys:?}");
-        assert!(keys.contains(&"train.learning_rate"), "{keys:?}");
-        assert!(
-            keys.iter().any(|k| k.starts_with("model.intention_head")),
-            "{keys:?}"
-        );
-        let delta = found
-            .iter()
-            .find(|d| d.key == "data.delta_actions")
-            .unwrap();
         assert_eq!(
-            delta.to_string(),
-            format!(
-                "data.delta_actions: {} vs {}",
-                a.data.delta_actions, b.data.delta_actions
-            )
+            keys,
+            [
+                "data.delta_actions",
+                "embodiments",
+                "learning_rate",
+                "tokenizer"
+            ]
         );
-        assert_eq!(under(&found, "train").count(), 1);
+        assert_eq!(found[0].to_string(), "data.delta_actions: true vs false");
+        assert_eq!(found[3].to_string(), "tokenizer: absent vs \"t.json\"");
+        assert_eq!(under(&found, "data").count(), 1);
         assert_eq!(under(&found, "data.delta_actions").count(), 1);
         assert_eq!(under(&found, "data.delta").count(), 0);
     }

@@ -16,8 +16,9 @@
 //!   ([`sample_store`]);
 //! - the plug-in traits: [`Embodiment`] with its [`Registry`], and the model-side
 //!   [`IntentionHead`], [`Backbone`], [`ActionExpert`], [`Policy`] ([`model_traits`]);
-//! - experiment configs with located, actionable errors ([`config`], [`config_load`]),
-//!   and the keys two configs differ on ([`config_diff`]);
+//! - what config sections share and the loader with located, actionable errors
+//!   ([`config`], [`config_load`]), the `[data]` section ([`data_config`]), and the keys
+//!   two configs differ on ([`config_diff`]);
 //! - the compute device, chosen at run time ([`device`]).
 
 pub mod action_chunk;
@@ -28,6 +29,7 @@ pub mod camera;
 pub mod config;
 pub mod config_diff;
 pub mod config_load;
+pub mod data_config;
 pub mod data_sources;
 pub mod delta_actions;
 pub mod device;
@@ -55,7 +57,7 @@ pub mod sample_transform;
 
 pub use action_layout::{ActionMask, Hand, HandMask, UNIFIED_DIM, UnifiedVector};
 pub use batch::Batch;
-pub use config::{ExperimentConfig, Validate};
+pub use config::Validate;
 pub use config_load::{ConfigError, load_config, parse_config};
 pub use device::DeviceChoice;
 pub use embodiment::{Embodiment, JointSpec, LayoutKind};

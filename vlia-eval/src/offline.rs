@@ -87,7 +87,7 @@ pub struct OfflineMetrics {
 /// Held-out clips: the scenes never overlap training's (their own seed range).
 pub fn held_out_world(setup: &RunSetup) -> Result<GazeWorld> {
     let config = &setup.config;
-    let world = vlia_core::config::WorldConfig {
+    let world = vlia_sim::config::WorldConfig {
         seed: config.eval.seed + HELD_OUT_SEED_OFFSET,
         human_on_task_clips: config.eval.held_out_clips,
         human_wild_clips: 0,

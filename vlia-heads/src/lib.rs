@@ -1,8 +1,9 @@
 //! # vlia-heads
 //!
 //! Intention heads (gaze binning variants, [`intention`]), the flow-matching action
-//! expert and the composed VLIA model.
+//! expert and the composed VLIA model, with its `[model]` config section ([`config`]).
 
+pub mod config;
 pub mod error;
 pub mod flow_expert;
 pub mod flow_matching;

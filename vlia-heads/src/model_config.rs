@@ -1,8 +1,8 @@
 //! From an experiment's `[model]` section to model sizes and settings.
 
+use crate::config::{ModelConfig, ModelPreset, ModelSize, RobotIntention};
 use vlia_backbones::PaliGemmaConfig;
 use vlia_core::IntentionHead;
-use vlia_core::config::{ModelConfig, ModelPreset, ModelSize, RobotIntention};
 
 use crate::error::{HeadsError, Result};
 use crate::flow_expert::FlowExpertConfig;
@@ -27,7 +27,7 @@ pub fn vlia_config(
     num_embodiments: usize,
     image_size: usize,
 ) -> Result<VliaConfig> {
-    let mut vlm = PaliGemmaConfig::from_preset(config.preset, vocab_size);
+    let mut vlm = vlm_preset(config.preset, vocab_size);
     let mut expert = match config.preset {
         ModelPreset::Tiny => FlowExpertConfig::tiny(config.horizon, num_embodiments),
         ModelPreset::Base => FlowExpertConfig::base(config.horizon, num_embodiments),
@@ -123,5 +123,15 @@ pub fn vlia_settings(config: &ModelConfig) -> VliaSettings {
         // Robot samples without a given (oracle) intention fall back to the prediction.
         robot_intention_predicted: config.robot_intention != RobotIntention::None,
         euler_steps: config.euler_steps,
+    }
+}
+
+/// The VLM sizes a `model.preset` names (`paligemma-3b-224` keeps its own vocabulary).
+pub fn vlm_preset(preset: ModelPreset, vocab_size: usize) -> PaliGemmaConfig {
+    match preset {
+        ModelPreset::Tiny => PaliGemmaConfig::tiny(vocab_size),
+        ModelPreset::Base => PaliGemmaConfig::base(vocab_size),
+        ModelPreset::Small => PaliGemmaConfig::small(vocab_size),
+        ModelPreset::PaliGemma3b224 => PaliGemmaConfig::paligemma_3b_224(),
     }
 }

@@ -5,8 +5,9 @@ use std::sync::Arc;
 
 use burn::prelude::*;
 
+use crate::config::ModelConfig;
 use vlia_backbones::tokenizer::TextTokenizer;
-use vlia_core::config::{EmbodimentSpec, ModelConfig};
+use vlia_core::config::EmbodimentSpec;
 use vlia_core::{Batch, Embodiment, GazePoint, IntentionHead, Registry, UNIFIED_DIM};
 
 use crate::error::{HeadsError, Result};

@@ -9,9 +9,9 @@ use rand::rngs::StdRng;
 use vlia_core::sample_transform::SampleTransform;
 use vlia_core::{Observation, Policy, PolicyError, PolicyOutput, UNIFIED_DIM, UnifiedVector};
 
+use crate::config::IntentionDecode;
 use crate::model_inputs::InputBuilder;
 use crate::vlia::{IntentionChoice, Vlia, VliaInputs, VliaSettings, normal_tensor};
-use vlia_core::config::IntentionDecode;
 
 /// One answer of [`VliaPolicy::act`].
 #[derive(Clone, Debug, PartialEq)]

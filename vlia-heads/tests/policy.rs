@@ -7,13 +7,14 @@ use burn::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use vlia_backbones::tokenizer::WordTokenizer;
-use vlia_core::config::{EmbodimentSpec, IntentionHeadConfig, ModelConfig, ModelPreset};
+use vlia_core::config::EmbodimentSpec;
 use vlia_core::normalization::{DatasetStats, EmbodimentStats, NormMode, NormStats};
 use vlia_core::sample_transform::SampleTransform;
 use vlia_core::{
     ActionMask, Batch, GazeLabel, GazePoint, HandMask, Image, ImageSize, LayoutKind, Observation,
     Policy, Sample, UNIFIED_DIM,
 };
+use vlia_heads::config::{IntentionHeadConfig, ModelConfig, ModelPreset};
 use vlia_heads::model_config::{vlia_config, vlia_settings};
 use vlia_heads::model_inputs::InputBuilder;
 use vlia_heads::policy::VliaPolicy;
@@ -180,7 +181,7 @@ fn the_policy_returns_a_gaze_point_and_native_actions() {
     let err = policy.infer(&outside).unwrap_err().to_string();
     assert!(err.contains("not a pixel of the 32x32 image"), "{err}");
     // Expected-value decoding still reports a point in the image.
-    policy.intention_decode = vlia_core::config::IntentionDecode::Expected;
+    policy.intention_decode = vlia_heads::config::IntentionDecode::Expected;
     let expected = policy.infer(&observation).unwrap().gaze.unwrap();
     assert!(ImageSize::new(32, 32).unwrap().contains(expected));
     policy.cot = false;

@@ -85,7 +85,7 @@ fn report(what: &str, mut times: Vec<Duration>, wall: Duration) -> f64 {
 
 fn bench(preset: &str) {
     let registry = vlia_embodiments::builtin_registry();
-    let config: vlia_core::ExperimentConfig = toml::from_str(&config(preset)).unwrap();
+    let config: vlia_train::config::ExperimentConfig = toml::from_str(&config(preset)).unwrap();
     let setup = RunSetup::new(&config, &registry).unwrap();
     let device = burn::prelude::Device::flex();
     let model = setup.init_model(&device).unwrap();

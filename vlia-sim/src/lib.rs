@@ -9,6 +9,7 @@
 
 pub mod bodies;
 pub mod catalogue;
+pub mod config;
 pub mod eval;
 pub mod expert;
 pub mod human_demo;

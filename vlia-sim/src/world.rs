@@ -3,8 +3,8 @@
 //! compact records and frames are rendered when a sample is asked for (~0.1 ms at 64x64),
 //! so memory stays small and training is never data-bound.
 
+use crate::config::WorldConfig;
 use vlia_core::camera::PinholeIntrinsics;
-use vlia_core::config::WorldConfig;
 use vlia_core::{CoreError, Embodiment, GazePoint, ImageSize, Result, Sample, UnifiedVector};
 use vlia_embodiments::aloha::Aloha;
 

@@ -45,12 +45,12 @@ impl Policy for FollowsIntention {
 }
 
 fn renderer() -> Renderer {
-    GazeWorld::renderer(&vlia_core::config::WorldConfig::default()).unwrap()
+    GazeWorld::renderer(&vlia_sim::config::WorldConfig::default()).unwrap()
 }
 
 #[test]
 fn a_policy_that_follows_its_intention_is_steered_and_a_blind_one_is_not() {
-    let config = GazeWorld::closed_loop(&vlia_core::config::WorldConfig::default());
+    let config = GazeWorld::closed_loop(&vlia_sim::config::WorldConfig::default());
     let mut renderer = renderer();
     let aloha = Aloha::new(vlia_core::LayoutKind::ZeroPad);
     let (mut followed, mut closer, mut blind_same) = (0, 0, 0);

@@ -3,11 +3,11 @@
 
 use std::sync::Arc;
 
-use vlia_core::config::WorldConfig;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::sample_source::SampleSource;
 use vlia_core::{Embodiment, Image, LayoutKind, Sample};
 use vlia_embodiments::aloha::Aloha;
+use vlia_sim::config::WorldConfig;
 use vlia_sim::human_demo::ClipPhase;
 use vlia_sim::world::{GazeWorld, Source};
 

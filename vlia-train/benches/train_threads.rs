@@ -11,8 +11,8 @@
 use std::time::Instant;
 
 use burn::prelude::Device;
-use vlia_core::ExperimentConfig;
 use vlia_core::config_load::parse_config;
+use vlia_train::config::ExperimentConfig;
 use vlia_train::metrics_log;
 use vlia_train::{ProgressOutput, RunSetup};
 use vlia_train::{TrainOptions, train};

@@ -1,14 +1,15 @@
 //! Training batches from the run's [`TrainingSources`]: which source a phase draws from,
 //! the human:robot mixture of post-training, synchronised augmentation and normalisation.
 
+use crate::config::ActionLossAverage;
 use rand::Rng;
 use vlia_core::augment::{AugmentConfig, Augmentation};
-use vlia_core::config::{ActionLossAverage, RobotIntention};
 use vlia_core::mixture::MixtureSampler;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::sample_source::{Role, TrainingSources, all_frames};
 use vlia_core::sample_transform::SampleTransform;
 use vlia_core::{Batch, GazeLabel};
+use vlia_heads::config::RobotIntention;
 
 use crate::Phase;
 use crate::RunSetup;
@@ -218,9 +219,9 @@ impl TrainingData {
 mod tests {
     use super::*;
     use crate::ProgressOutput;
+    use crate::config::ExperimentConfig;
     use rand::SeedableRng;
     use rand::rngs::StdRng;
-    use vlia_core::config::ExperimentConfig;
     use vlia_core::config_load::parse_config;
 
     fn data(wild_share: f64) -> TrainingData {

@@ -10,13 +10,13 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use crate::config::ExperimentConfig;
 use burn::optim::{ModuleOptimizer, OptimizerRecord};
 use burn::store::ModuleSnapshot;
 use burn::store::burn_pack::{Reader, Scalar, Tensor as PackTensor, Writer};
 use burn::tensor::{Bytes, DType};
 use safetensors::{Dtype, SafeTensors, View};
 use serde::{Deserialize, Serialize};
-use vlia_core::config::ExperimentConfig;
 use vlia_core::normalization::DatasetStats;
 use vlia_heads::vlia::Vlia;
 

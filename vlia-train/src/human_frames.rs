@@ -96,8 +96,8 @@ mod tests {
     use rand::rngs::StdRng;
     use std::sync::Arc;
     use vlia_core::LayoutKind;
-    use vlia_core::config::WorldConfig;
     use vlia_embodiments::aloha::Aloha;
+    use vlia_sim::config::WorldConfig;
     use vlia_sim::world::GazeWorld;
 
     /// GazeWorld's in-the-wild clips, `n` of them.

@@ -5,6 +5,7 @@
 
 pub mod batches;
 pub mod checkpoint;
+pub mod config;
 pub mod data_parallel;
 pub mod ema;
 pub mod error;
@@ -21,6 +22,7 @@ pub mod step_rng;
 pub mod trained_policy;
 pub mod trainer;
 
+pub use config::ExperimentConfig;
 pub use error::{Result, RunError};
 pub use phase::Phase;
 pub use progress::ProgressOutput;

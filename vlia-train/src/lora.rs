@@ -7,8 +7,8 @@
 //! `<weight>.lora.a` / `.lora.b`): the optimiser, the gradients and the checkpoints see
 //! them like any other. The parts listed in `fully_trained` are unfrozen again.
 
+use crate::config::{LoraConfig, LoraTarget, TrainedPart};
 use burn::module::{Lora, Module, ParamGroup};
-use vlia_core::config::{LoraConfig, LoraTarget, TrainedPart};
 use vlia_heads::vlia::Vlia;
 
 /// The module paths of the weights a target adapts.

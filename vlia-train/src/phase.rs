@@ -1,7 +1,7 @@
 //! The training phases and where each step of a run falls.
 
+use crate::config::TrainConfig;
 use serde::{Deserialize, Serialize};
-use vlia_core::config::TrainConfig;
 use vlia_heads::vlia::VliaSettings;
 
 /// Grounding (the intention alone, on in-the-wild intention frames), pre-training

@@ -10,9 +10,9 @@ use std::ops::Range;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
+use crate::config::TrainConfig;
 use rand::rngs::StdRng;
 use vlia_core::Batch;
-use vlia_core::config::TrainConfig;
 
 use crate::batches::TrainingData;
 use crate::error::{Result, RunError};

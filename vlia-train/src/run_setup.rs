@@ -5,10 +5,10 @@
 use std::path::Path;
 use std::sync::Arc;
 
+use crate::config::ExperimentConfig;
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
 use vlia_backbones::tokenizer::{PaliGemmaTokenizer, TextTokenizer, WordTokenizer};
-use vlia_core::config::{ExperimentConfig, IntentionEmbedding, WorldConfig};
 use vlia_core::data_sources::{DatasetFormat, DatasetSourceConfig};
 use vlia_core::normalization::DatasetStats;
 use vlia_core::sample_source::{EmptySource, Role, SampleSource, TrainingSources};
@@ -16,9 +16,11 @@ use vlia_core::sample_transform::{DeltaMasks, SampleTransform, apply_deltas};
 use vlia_core::{ActionMask, Embodiment, Registry};
 use vlia_data::gazevla_hdf5::GazeVlaClipSource;
 use vlia_data::lerobot::LeRobotSource;
+use vlia_heads::config::IntentionEmbedding;
 use vlia_heads::model_config::{vlia_config, vlia_settings};
 use vlia_heads::model_inputs::InputBuilder;
 use vlia_heads::vlia::{Vlia, VliaConfig, VliaSettings};
+use vlia_sim::config::WorldConfig;
 use vlia_sim::world::GazeWorld;
 
 use crate::error::{Result, RunError};

@@ -5,8 +5,8 @@
 
 use std::path::Path;
 
+use crate::config::ExperimentConfig;
 use burn::prelude::Device;
-use vlia_core::config::ExperimentConfig;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::sample_transform::SampleTransform;
 use vlia_core::{Observation, PolicyOutput, Registry};

@@ -6,10 +6,10 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::config::{ExperimentConfig, LoraConfig};
 use burn::module::Module;
 use burn::optim::{AdamWConfig, ModuleOptimizer};
 use burn::prelude::*;
-use vlia_core::config::{ExperimentConfig, LoraConfig};
 use vlia_core::grad_clip::clip_global_norm;
 use vlia_core::lr_schedule::warmup_cosine;
 use vlia_core::normalization::DatasetStats;
@@ -368,11 +368,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
 /// Removes the previous periodic checkpoint once a newer one is safely written; the
 /// checkpoint at the end of pre-training is kept (post-training variants start from it),
 /// and so are multiples of `train.keep_every`.
-fn prune(
-    dir: &Path,
-    previous: Option<&Path>,
-    train: &vlia_core::config::TrainConfig,
-) -> Result<()> {
+fn prune(dir: &Path, previous: Option<&Path>, train: &crate::config::TrainConfig) -> Result<()> {
     let Some(previous) = previous else {
         return Ok(());
     };

@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use vlia_core::Registry;
-use vlia_core::config::ExperimentConfig;
 use vlia_core::config_load::parse_config;
+use vlia_train::config::ExperimentConfig;
 
 use vlia_train::error::{Result, RunError};
 

@@ -6,7 +6,8 @@
 use std::path::{Path, PathBuf};
 
 use vlia_core::LayoutKind;
-use vlia_core::config::{ExperimentConfig, ModelConfig, RobotIntention};
+use vlia_heads::config::{ModelConfig, RobotIntention};
+use vlia_train::config::ExperimentConfig;
 
 use crate::ablation::config::slug;
 use vlia_train::checkpoint;
@@ -71,7 +72,7 @@ fn pretrain_config(variant: &ExperimentConfig) -> ExperimentConfig {
     c.train.steps = 0;
     c.train.init_from = None;
     c.model.robot_intention = RobotIntention::default();
-    let data_defaults = vlia_core::config::DataConfig::default();
+    let data_defaults = vlia_core::data_config::DataConfig::default();
     c.data.human_fraction = data_defaults.human_fraction;
     c.data.posttrain_wild_share = data_defaults.posttrain_wild_share;
     c.world.robot_demos = 0;

@@ -6,10 +6,9 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use vlia_core::config::{
-    ActionLossAverage, ExperimentConfig, IntentionDecode, IntentionHeadConfig,
-};
+use vlia_heads::config::{IntentionDecode, IntentionHeadConfig};
 use vlia_sim::human_demo::ClipPhase;
+use vlia_train::config::{ActionLossAverage, ExperimentConfig};
 
 use crate::ablation::comparisons::{self, Comparison};
 use crate::ablation::config::AblationConfig;

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use experiments::ablation::results::VariantSummary;
 use plotters::style::RGBColor;
 use serde::{Deserialize, Serialize};
-use vlia_core::{DeviceChoice, ExperimentConfig, Registry};
+use vlia_core::{DeviceChoice, Registry};
 use vlia_eval::figures::{CurveLine, CurvePanel, learning_curves};
 use vlia_eval::{EvalOptions, EvalReport, evaluate};
 use vlia_sim::scene::Split;
@@ -16,6 +16,7 @@ use vlia_sim::sim::SimConfig;
 use vlia_train::ProgressOutput;
 use vlia_train::TrainedPolicy;
 use vlia_train::checkpoint;
+use vlia_train::config::ExperimentConfig;
 
 /// One evaluated checkpoint.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -11,7 +11,7 @@ use vlia_core::data_sources::{
 };
 use vlia_core::gaze_filter::GazeFilterConfig;
 use vlia_core::sample_source::{Role, SampleSource};
-use vlia_core::{ExperimentConfig, GazePoint, Image, LayoutKind, Registry, load_config};
+use vlia_core::{GazePoint, Image, LayoutKind, Registry, load_config};
 use vlia_data::gazevla_hdf5::GazeVlaClipSource;
 use vlia_data::lerobot::camera::Camera;
 use vlia_data::lerobot::source::{GAZE_VALID_KEY, stored_gaze};
@@ -19,6 +19,7 @@ use vlia_data::lerobot::writer::GAZE_KEY;
 use vlia_data::lerobot::{ExportSpec, LeRobotDataset, write_v30};
 use vlia_sim::preview::{contact_sheet, draw_cross, save_png, upscale};
 use vlia_sim::world::GazeWorld;
+use vlia_train::config::ExperimentConfig;
 
 /// The export formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]

@@ -5,12 +5,13 @@
 use std::path::Path;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use vlia_core::{ExperimentConfig, LayoutKind, Policy, Registry, load_config};
+use vlia_core::{LayoutKind, Policy, Registry, load_config};
 use vlia_embodiments::aloha::Aloha;
 use vlia_sim::expert::ScriptedExpert;
 use vlia_sim::random_policy::RandomPolicy;
 use vlia_sim::scene::Split;
 use vlia_sim::world::GazeWorld;
+use vlia_train::config::ExperimentConfig;
 
 pub fn run(registry: &Registry, config_path: &Path) -> Result<(), String> {
     let config: ExperimentConfig = load_config(config_path, registry).map_err(|e| e.to_string())?;

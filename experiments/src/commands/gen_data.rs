@@ -6,10 +6,11 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use vlia_core::sample_store::write_samples;
-use vlia_core::{ExperimentConfig, Registry, load_config};
+use vlia_core::{Registry, load_config};
 use vlia_sim::preview::save_png;
 use vlia_sim::world::{GazeWorld, Source};
 use vlia_sim::world_preview::world_preview;
+use vlia_train::config::ExperimentConfig;
 
 pub fn run(
     registry: &Registry,

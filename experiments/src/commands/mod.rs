@@ -15,8 +15,9 @@ pub mod train;
 
 use std::path::Path;
 
-use vlia_core::{ExperimentConfig, Registry, load_config};
+use vlia_core::{Registry, load_config};
 use vlia_train::RunSetup;
+use vlia_train::config::ExperimentConfig;
 
 /// Reads a config file and derives its run as `vlia train` does; every problem names
 /// the file (`check-config` and the commands that run a config share this).

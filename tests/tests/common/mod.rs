@@ -1,9 +1,9 @@
 //! Set-up shared by integration tests that run GazeWorld through an experiment config.
 
-use vlia_core::config::ExperimentConfig;
 use vlia_core::config_load::parse_config;
 use vlia_core::normalization::DatasetStats;
 use vlia_sim::world::GazeWorld;
+use vlia_train::config::ExperimentConfig;
 use vlia_train::{ProgressOutput, RunSetup};
 
 /// The run of config `text`: its setup, its generated world and the normalisation

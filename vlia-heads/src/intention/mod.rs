@@ -12,12 +12,12 @@ use std::sync::Arc;
 use burn::prelude::*;
 use burn::tensor::activation::log_softmax;
 
+use crate::config::IntentionHeadConfig;
 pub use axis_bins::AxisBins;
 pub use fourier_embedding::fourier_table;
 pub use grid_bins::GridBins;
 pub use loc_tokens::LocTokens;
 pub use no_intention::NoIntention;
-use vlia_core::config::IntentionHeadConfig;
 use vlia_core::{CoreError, GazePoint, ImageSize, IntentionHead, Result};
 
 /// The head a config names.
@@ -124,7 +124,7 @@ pub(crate) fn size_ok(image: ImageSize) -> Result<ImageSize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use vlia_core::config::IntentionHeadConfig;
+    use crate::config::IntentionHeadConfig;
 
     fn heads() -> Vec<Arc<dyn IntentionHead>> {
         [

@@ -11,8 +11,6 @@
 use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
 
-pub use crate::fused::gelu::gelu_tanh;
-
 /// `2 * sqrt(2 / pi)`.
 pub(crate) const TWO_SQRT_2_OVER_PI: f64 =
     2.0 * core::f64::consts::FRAC_2_SQRT_PI * core::f64::consts::FRAC_1_SQRT_2;
@@ -30,6 +28,7 @@ pub fn gelu_tanh_composed<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fused::gelu::gelu_tanh;
     use burn::tensor::activation::gelu_approximate;
 
     /// The function and its derivative in f64.

@@ -3,7 +3,7 @@
 //! lm_head tied to the embedding. Reads like HF `modeling_gemma.py`, one block per
 //! screen.
 
-use crate::activation::gelu_tanh;
+use crate::fused::gelu::gelu_tanh;
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::prelude::*;
 

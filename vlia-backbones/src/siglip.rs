@@ -2,7 +2,7 @@
 //! embedding, pre-LayerNorm transformer blocks with a tanh-GELU MLP, and a final
 //! LayerNorm. Reads like HF `modeling_siglip.py`.
 
-use crate::activation::gelu_tanh;
+use crate::fused::gelu::gelu_tanh;
 use burn::module::Param;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};

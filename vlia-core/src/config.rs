@@ -101,7 +101,7 @@ pub fn check_embodiments(
                 format!(
                     "unknown embodiment `{}`{}; registered: {}",
                     spec.name,
-                    crate::config_load::did_you_mean(&spec.name, &registry.names()),
+                    did_you_mean(&spec.name, &registry.names()),
                     registry.names().join(", ")
                 ),
             )),
@@ -125,4 +125,15 @@ pub fn check_embodiments(
             ));
         }
     }
+}
+
+/// " (did you mean `x`?)" when one of `candidates` is close to `name`, else "".
+pub fn did_you_mean(name: &str, candidates: &[String]) -> String {
+    candidates
+        .iter()
+        .map(|c| (strsim::damerau_levenshtein(name, c), c))
+        .filter(|(d, c)| *d <= 2.max(c.len() / 4) && *d > 0)
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, c)| format!(" (did you mean `{c}`?)"))
+        .unwrap_or_default()
 }

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use serde::de::DeserializeOwned;
 
-use crate::config::{ConfigProblem, Validate};
+use crate::config::{ConfigProblem, Validate, did_you_mean};
 use crate::registry::Registry;
 
 /// A problem with its location in the file.
@@ -155,17 +155,6 @@ fn parse_unknown(message: &str, marker: &str) -> Option<(String, Vec<String>)> {
         .map(str::to_string)
         .collect();
     Some((name, expected))
-}
-
-/// " (did you mean `x`?)" when one of `candidates` is close to `name`, else "".
-pub fn did_you_mean(name: &str, candidates: &[String]) -> String {
-    candidates
-        .iter()
-        .map(|c| (strsim::damerau_levenshtein(name, c), c))
-        .filter(|(d, c)| *d <= 2.max(c.len() / 4) && *d > 0)
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, c)| format!(" (did you mean `{c}`?)"))
-        .unwrap_or_default()
 }
 
 /// 1-based line and column of a byte offset.

@@ -2,14 +2,13 @@
 //! the acting body (human hand or robot arms), with Lambert shading, a directional light
 //! and soft blob shadows on the table. Deterministic: the same inputs give the same bytes.
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Vector3};
 
 use vlia_core::camera::PinholeIntrinsics;
 use vlia_core::{CoreError, Image, ImageSize, Result};
 
 use crate::catalogue::Surface;
 use crate::raycast::{Primitive, V3};
-use crate::scene::Lighting;
 
 /// Half extents of the table top (x, y ranges in the world frame), metres.
 pub const TABLE_X: (f64, f64) = (-0.6, 0.6);
@@ -25,6 +24,15 @@ pub struct Body {
     pub albedo: [f32; 3],
     /// Whether it darkens the table below it.
     pub casts_shadow: bool,
+}
+
+/// A directional light plus ambient light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lighting {
+    /// Unit vector pointing towards the light.
+    pub direction: Vector3<f64>,
+    pub intensity: f32,
+    pub ambient: f32,
 }
 
 /// Everything a frame shows besides the bodies.

@@ -11,6 +11,7 @@ use crate::catalogue::{
     ID_BACKGROUNDS, ID_TABLES, OOD_BACKGROUNDS, OOD_TABLES, ObjectKind, PLATE_RADIUS, Surface,
 };
 use crate::language::{self, Task};
+use crate::render::{Lighting, Stage};
 
 /// Evaluation splits, mirroring the paper's ablation and AV-ALOHA's variations. Each
 /// changes one factor away from what robot demonstrations show.
@@ -65,15 +66,6 @@ pub struct SceneObject {
     pub position: Point3<f64>,
     /// Rotation about the vertical axis, radians.
     pub yaw: f64,
-}
-
-/// A directional light plus ambient light.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Lighting {
-    /// Unit vector pointing towards the light.
-    pub direction: Vector3<f64>,
-    pub intensity: f32,
-    pub ambient: f32,
 }
 
 /// Everything needed to render and simulate an episode's start.
@@ -271,8 +263,8 @@ impl Scene {
     }
 
     /// The table, background and light of this scene.
-    pub fn stage(&self) -> crate::render::Stage {
-        crate::render::Stage {
+    pub fn stage(&self) -> Stage {
+        Stage {
             table: self.table,
             background: self.background,
             lighting: self.lighting,

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use vlia_eval::interval::Rate;
 use vlia_eval::significance::fisher_greater;
 
-use super::results::VariantResult;
+use super::variant::VariantResult;
 
 /// One `[[ablation.comparisons]]` entry.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::metrics::{Better, metric};
-use super::results::VariantResult;
+use super::variant::VariantResult;
 
 /// One `[[ablation.gates]]` entry: `metric` of `variant` at most `at_most` or at least
 /// `at_least` (one of the two), named in the table by `label` or the metric's own label.

@@ -2,7 +2,7 @@
 //! measures, its unit and which direction is better. Gates and the results page read
 //! them from here.
 
-use super::results::VariantSummary;
+use super::variant::VariantSummary;
 
 /// Which way a metric improves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

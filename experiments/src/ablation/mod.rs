@@ -10,6 +10,7 @@ pub mod plan;
 pub mod results;
 pub mod runner;
 pub mod scheduler;
+pub mod variant;
 
 pub use config::{AblationConfig, Variant};
 pub use runner::{AblationOptions, AblationOutcome, run};

@@ -17,8 +17,9 @@ use vlia_heads::vlia::Vlia;
 
 use crate::ablation::config::{AblationConfig, slug};
 use crate::ablation::plan::{TrainJob, VariantPlan, plan};
-use crate::ablation::results::{self, JobTiming, VariantResult, VariantSummary};
+use crate::ablation::results::{self, JobTiming};
 use crate::ablation::scheduler::run_tasks;
+use crate::ablation::variant::{VariantResult, VariantSummary};
 use vlia_eval::closed_loop::TABLE_SPLITS;
 use vlia_eval::{EvalOptions, evaluate};
 use vlia_train::checkpoint;

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use experiments::ablation::results::VariantSummary;
+use experiments::ablation::variant::VariantSummary;
 use plotters::style::RGBColor;
 use serde::{Deserialize, Serialize};
 use vlia_core::{DeviceChoice, Registry};

@@ -12,8 +12,9 @@ use std::path::Path;
 use burn::prelude::Device;
 use vlia_core::config_load::parse_config;
 use vlia_train::config::ExperimentConfig;
+use vlia_train::error::Mismatch;
 use vlia_train::metrics_log::{self, StepRecord};
-use vlia_train::{Phase, TrainOptions, train};
+use vlia_train::{Phase, RunError, TrainOptions, train};
 use vlia_train::{ProgressOutput, RunSetup};
 
 const CONFIG: &str = r#"
@@ -175,12 +176,30 @@ fn resuming_with_another_config_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let setup = RunSetup::new(&config, &registry).unwrap();
     train(&setup, &options(dir.path(), false, Some(2), 1)).unwrap();
+    // Neither a fresh start over the checkpoints nor a resume of an empty folder.
+    assert!(matches!(
+        train(&setup, &options(dir.path(), false, None, 1)),
+        Err(RunError::AlreadyStarted { .. })
+    ));
+    let empty = tempfile::tempdir().unwrap();
+    assert!(matches!(
+        train(&setup, &options(empty.path(), true, None, 1)),
+        Err(RunError::NothingToResume { .. })
+    ));
     let mut changed = config.clone();
     changed.train.learning_rate = 5e-4;
     let other = RunSetup::new(&changed, &registry).unwrap();
-    let error = train(&other, &options(dir.path(), true, None, 1))
-        .unwrap_err()
-        .to_string();
+    let refused = train(&other, &options(dir.path(), true, None, 1)).unwrap_err();
+    // Typed, so a caller can act on it (the differing keys are in it).
+    match &refused {
+        RunError::ConfigMismatch {
+            purpose: Mismatch::Resume,
+            differences,
+            ..
+        } => assert_eq!(differences, &["train.learning_rate: 0.001 vs 0.0005"]),
+        other => panic!("expected a resume mismatch, got {other:?}"),
+    }
+    let error = refused.to_string();
     assert!(error.contains("different config"), "{error}");
     assert!(
         error.contains("train.learning_rate: 0.001 vs 0.0005"),

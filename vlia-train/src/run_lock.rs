@@ -39,18 +39,10 @@ impl RunLock {
                 let mut holder = String::new();
                 // Best effort: the holder may be between truncating and writing its pid.
                 let _ = file.read_to_string(&mut holder);
-                let holder = holder.trim();
-                let who = if holder.is_empty() {
-                    "another process".to_string()
-                } else {
-                    format!("process {holder}")
-                };
-                return Err(RunError::file(
-                    run_dir,
-                    format!(
-                        "the run folder is in use by a training of {who}: wait for it to finish, stop it, or choose another run.name / run.output_dir"
-                    ),
-                ));
+                return Err(RunError::RunInUse {
+                    run_dir: run_dir.to_path_buf(),
+                    holder: holder.trim().parse().ok(),
+                });
             }
             Err(TryLockError::Error(e)) => return Err(io(e)),
         }
@@ -75,7 +67,12 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("vlia-lock-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let first = RunLock::acquire(&dir).unwrap();
-        let second = RunLock::acquire(&dir).unwrap_err().to_string();
+        let refused = RunLock::acquire(&dir).unwrap_err();
+        assert!(
+            matches!(&refused, RunError::RunInUse { holder: Some(pid), .. } if *pid == std::process::id()),
+            "{refused:?}"
+        );
+        let second = refused.to_string();
         assert!(
             second.contains(&format!("process {}", std::process::id())),
             "{second}"

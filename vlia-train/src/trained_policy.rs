@@ -14,7 +14,7 @@ use vlia_heads::policy::VliaPolicy;
 use vlia_heads::vlia::Vlia;
 
 use crate::checkpoint;
-use crate::error::{Result, RunError};
+use crate::error::{Mismatch, Result, RunError};
 use crate::run_setup::RunSetup;
 
 /// A trained model ready to act.
@@ -57,13 +57,11 @@ impl TrainedPolicy {
         let meta = checkpoint::read_meta(path)?;
         let mismatches = meaning_mismatches(&meta.config, &setup.config);
         if !mismatches.is_empty() {
-            return Err(RunError::file(
-                path,
-                format!(
-                    "this config changes what the checkpoint's inputs or outputs mean ({}; checkpoint vs config): use the config it was trained with",
-                    mismatches.join(", ")
-                ),
-            ));
+            return Err(RunError::ConfigMismatch {
+                checkpoint: path.to_path_buf(),
+                purpose: Mismatch::Meaning,
+                differences: mismatches,
+            });
         }
         let loaded = checkpoint::load_for(path, &setup, device)?;
         let model = eval_weights(setup.config.eval.use_ema, loaded.model, loaded.ema);

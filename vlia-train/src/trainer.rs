@@ -18,7 +18,7 @@ use vlia_heads::vlia::Vlia;
 use crate::batches::TrainingData;
 use crate::checkpoint::{self, CheckpointMeta};
 use crate::data_parallel::loss_and_gradients;
-use crate::error::{Result, RunError};
+use crate::error::{Mismatch, Result, RunError};
 use crate::metrics_log::{MetricsLog, StepRecord};
 use crate::phase::{
     batch_size, first_action_step, largest_batch_size, min_learning_rate, phase_of,
@@ -129,25 +129,19 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
     let fresh = setup.init_model(&device)?;
     let latest = checkpoint::latest(dir)?;
     match (latest, options.resume) {
-        (Some(path), false) => Err(RunError::file(
-            &path,
-            "the run folder already has checkpoints: pass --resume to continue it, or change run.name / run.output_dir",
-        )),
-        (None, true) => Err(RunError::file(
-            dir,
-            "--resume: no checkpoint to resume from (step_*.safetensors)",
-        )),
+        (Some(latest), false) => Err(RunError::AlreadyStarted { latest }),
+        (None, true) => Err(RunError::NothingToResume {
+            run_dir: dir.to_path_buf(),
+        }),
         (Some(path), true) => {
             let meta = checkpoint::read_meta(&path)?;
             let changed = training_differences(&meta.config, config);
             if !changed.is_empty() {
-                return Err(RunError::file(
-                    &path,
-                    format!(
-                        "this checkpoint was written with a different config ({}; checkpoint vs config; only [eval] may change): resume with the config it was trained with",
-                        changed.join(", ")
-                    ),
-                ));
+                return Err(RunError::ConfigMismatch {
+                    checkpoint: path,
+                    purpose: Mismatch::Resume,
+                    differences: changed,
+                });
             }
             let loaded = checkpoint::load(&path, lora::attach(fresh, config.train.lora.as_ref()))?;
             Ok(Start {

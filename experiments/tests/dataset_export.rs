@@ -327,6 +327,21 @@ fn training_reads_gazevla_hdf5_clips() {
         clips.display()
     );
     let runs = dir.join("runs");
+    if !vlia_data::gazevla_hdf5::READER_BUILT {
+        // A build without the `hdf5` feature refuses the config before any training.
+        let path = dir.join("hdf5.toml");
+        std::fs::write(&path, config_text("hdf5", &runs, &sources)).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_vlia"))
+            .args(["train", "--config", path.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(stderr.contains("data.sources.pretrain_human"), "{stderr}");
+        assert!(stderr.contains("`hdf5` cargo feature"), "{stderr}");
+        assert!(!runs.join("hdf5/metrics.jsonl").exists());
+        return;
+    }
     common::train(&dir, "hdf5", &config_text("hdf5", &runs, &sources));
     let l = losses(&runs.join("hdf5"));
     assert_eq!(l.len(), 16);
@@ -362,7 +377,11 @@ fn dataset_info_describes_lerobot_and_hdf5_data() {
                 "put the spoon in the bowl",
             ],
         ),
-    ] {
+    ]
+    .into_iter()
+    // Without the `hdf5` feature, the clips are refused by name (checked below).
+    .filter(|(path, _)| vlia_data::gazevla_hdf5::READER_BUILT || !path.ends_with("gazevla/clips"))
+    {
         let preview = dir.join("preview.png");
         let _ = std::fs::remove_file(&preview);
         let out = vlia(&[
@@ -377,5 +396,15 @@ fn dataset_info_describes_lerobot_and_hdf5_data() {
         }
         let png = std::fs::read(&preview).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{}", preview.display());
+    }
+    if !vlia_data::gazevla_hdf5::READER_BUILT {
+        let clips = fixtures.join("gazevla/clips");
+        let out = Command::new(env!("CARGO_BIN_EXE_vlia"))
+            .args(["dataset", "info", clips.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(stderr.contains("`hdf5` cargo feature"), "{stderr}");
     }
 }

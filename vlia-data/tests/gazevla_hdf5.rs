@@ -1,3 +1,4 @@
+#![cfg(feature = "hdf5")]
 //! Human clips in the GazeVLA authors' HDF5 layout, written with h5py as their
 //! `save_vlia_hdf5` writes them (`tests/fixtures/gazevla/make_fixture.py`), read through
 //! `GazeVlaClipSource` and compared with what NumPy computed in the same script

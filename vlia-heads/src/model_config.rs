@@ -126,6 +126,14 @@ pub fn vlia_settings(config: &ModelConfig) -> VliaSettings {
     }
 }
 
+/// The settings of a default `[model]` section (the paper's loss weights, no intention
+/// dropout, 10 Euler steps): what tests and benches start from.
+impl Default for VliaSettings {
+    fn default() -> Self {
+        vlia_settings(&ModelConfig::default())
+    }
+}
+
 /// The VLM sizes a `model.preset` names (`paligemma-3b-224` keeps its own vocabulary).
 pub fn vlm_preset(preset: ModelPreset, vocab_size: usize) -> PaliGemmaConfig {
     match preset {

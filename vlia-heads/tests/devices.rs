@@ -38,11 +38,8 @@ fn flex_and_ndarray_agree() {
     let model: Vlia = config.init(&flex).unwrap();
     let moved = model.clone().to_device(&ndarray);
     let settings = VliaSettings {
-        lambda_action: 1.0,
-        lambda_intent: 0.1,
-        intention_dropout: 0.0,
-        robot_intention_predicted: true,
         euler_steps: 10,
+        ..VliaSettings::default()
     };
     let run = |m: &Vlia, device: &Device| {
         let (inputs, noise) = inputs(device);

@@ -30,11 +30,8 @@ fn config() -> VliaConfig {
 
 fn settings() -> VliaSettings {
     VliaSettings {
-        lambda_action: 1.0,
-        lambda_intent: 0.1,
-        intention_dropout: 0.0,
-        robot_intention_predicted: true,
         euler_steps: 5,
+        ..VliaSettings::default()
     }
 }
 

@@ -155,11 +155,8 @@ mod tests {
 
     fn settings() -> VliaSettings {
         VliaSettings {
-            lambda_action: 1.0,
-            lambda_intent: 0.1,
-            intention_dropout: 0.0,
-            robot_intention_predicted: true,
             euler_steps: 3,
+            ..VliaSettings::default()
         }
     }
 

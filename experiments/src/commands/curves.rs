@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use experiments::ablation::metrics::metric;
 use experiments::ablation::variant::VariantSummary;
 use plotters::style::RGBColor;
 use serde::{Deserialize, Serialize};
@@ -104,7 +105,7 @@ pub fn run(registry: &Registry, config_path: &Path, device: DeviceChoice) -> Res
         points.push(point);
     }
     let figure = run_dir.join("learning_curves.png");
-    learning_curves(&panels(&points), &figure).map_err(|e| e.to_string())?;
+    learning_curves(&panels(&points)?, &figure).map_err(|e| e.to_string())?;
     println!(
         "| step | ID success | ID grasped | ID closest approach, cm | gaze, intention frames % | centre guess % | named object chosen % (chance) | counterfactual following % |"
     );
@@ -133,49 +134,47 @@ pub fn run(registry: &Registry, config_path: &Path, device: DeviceChoice) -> Res
     Ok(())
 }
 
-fn line(
-    name: &str,
-    colour: RGBColor,
-    points: &[Point],
-    value: impl Fn(&Point) -> Option<f64>,
-) -> CurveLine {
-    CurveLine {
-        name: name.to_string(),
+/// The curve of metric `key` over the evaluated checkpoints, named by the metric table.
+fn curve(key: &str, colour: RGBColor, points: &[Point]) -> Result<CurveLine, String> {
+    let m = metric(key)?;
+    Ok(CurveLine {
+        name: m.label.to_string(),
         colour,
         points: points
             .iter()
-            .filter_map(|p| value(p).map(|v| (p.step, v)))
+            .filter_map(|p| (m.value)(&p.summary).map(|v| (p.step, v)))
             .collect(),
-    }
+    })
 }
 
-fn panels(points: &[Point]) -> Vec<CurvePanel> {
+fn panels(points: &[Point]) -> Result<Vec<CurvePanel>, String> {
     let grasp_radius_cm = 100.0 * SimConfig::default().grasp_radius;
     let grey = RGBColor(120, 120, 120);
+    let (red, green, blue) = (
+        RGBColor(200, 0, 0),
+        RGBColor(0, 120, 0),
+        RGBColor(0, 0, 200),
+    );
+    let steps: Vec<usize> = points.iter().map(|p| p.step).collect();
     let mut panels = vec![
         CurvePanel {
             title: "closed loop, ID scenes".into(),
-            y_desc: "share of episodes".into(),
+            y_desc: metric("success_id")?.unit.into(),
             lines: vec![
-                line("success", RGBColor(0, 120, 0), points, |p| {
-                    p.summary.success_id()
-                }),
-                line(
-                    "grasped the instructed object",
-                    RGBColor(0, 0, 200),
-                    points,
-                    |p| p.summary.grasp_id(),
-                ),
+                curve("success_id", green, points)?,
+                curve("grasp_id", blue, points)?,
             ],
         },
         CurvePanel {
             title: "closest approach of a pinch point to the instructed object (ID median)".into(),
-            y_desc: "cm (grasp < 3)".into(),
+            y_desc: format!("{} (grasp < 3)", metric("closest_approach_cm_id")?.unit),
             lines: vec![
-                line("closest approach", RGBColor(200, 0, 0), points, |p| {
-                    p.summary.closest_approach_cm_id()
-                }),
-                line("grasp radius", grey, points, |_| Some(grasp_radius_cm)),
+                curve("closest_approach_cm_id", red, points)?,
+                CurveLine {
+                    name: "grasp radius".into(),
+                    colour: grey,
+                    points: steps.iter().map(|&s| (s, grasp_radius_cm)).collect(),
+                },
             ],
         },
     ];
@@ -185,20 +184,11 @@ fn panels(points: &[Point]) -> Vec<CurvePanel> {
     {
         panels.push(CurvePanel {
             title: "held-out human gaze error, intention frames".into(),
-            y_desc: "% of the image diagonal".into(),
+            y_desc: metric("gaze_error_intention_pct")?.unit.into(),
             lines: vec![
-                line("model", RGBColor(200, 0, 0), points, |p| {
-                    p.summary.gaze_error_intention_pct
-                }),
-                line("centre guess", grey, points, |p| {
-                    p.summary.centre_guess_intention_pct
-                }),
-                line(
-                    "nearest object to the hand",
-                    RGBColor(0, 0, 200),
-                    points,
-                    |p| p.summary.nearest_object_intention_pct,
-                ),
+                curve("gaze_error_intention_pct", red, points)?,
+                curve("centre_guess_intention_pct", grey, points)?,
+                curve("nearest_object_intention_pct", blue, points)?,
             ],
         });
         panels.push(CurvePanel {
@@ -206,20 +196,11 @@ fn panels(points: &[Point]) -> Vec<CurvePanel> {
                 .into(),
             y_desc: "share".into(),
             lines: vec![
-                line("named object chosen", RGBColor(200, 0, 0), points, |p| {
-                    p.summary.intention_choice
-                }),
-                line("chance (random object)", grey, points, |p| {
-                    p.summary.intention_choice_chance
-                }),
-                line(
-                    "counterfactual following",
-                    RGBColor(0, 120, 0),
-                    points,
-                    |p| p.summary.counterfactual_following,
-                ),
+                curve("intention_choice", red, points)?,
+                curve("intention_choice_chance", grey, points)?,
+                curve("counterfactual_following", green, points)?,
             ],
         });
     }
-    panels
+    Ok(panels)
 }

@@ -1,45 +1,23 @@
-//! Egocentric human clips in the GazeVLA authors' per-clip HDF5 layout
-//! (`lichy2004/GazeVLA-Data`, `src/utils/data_format.py`, `save_vlia_hdf5`), as a
-//! [`SampleSource`] in the unified 48-D layout:
-//!
-//! - `images` (N,) fixed-length byte strings: JPEG bytes, zero-padded to the longest;
-//! - root attribute `text`: the instruction;
-//! - `camera/intrinsic` [3, 3]; `camera/extrinsic` [N, 4, 4], world_from_camera, with the
-//!   tool's camera axes x forward, y left, z up;
-//! - `hand/keypoint/{left,right}/<joint>` [N, 4, 4] in the world frame (joints `wrist`,
-//!   `index1..4`, `middle1..4`, `pinky1..4`, `ring1..4`, `thumb1..4`; the tips are `*4`);
-//! - `gaze` [N, 2] pixels; `mask/hand` [N, 2] (left, right) and `mask/gaze` [N, 1].
-//!
-//! Each clip becomes: hands in the first frame's camera frame with OpenCV axes (x right,
-//! y down, z forward; vlia-core's `to_first_camera_frame`), the wrist rotation as the
-//! tool stores it; gaze labels through vlia-core's gaze filter (`data.gaze_filter`) and
-//! resampling to `data.fps`; frames, hands and hand masks at the nearest source frame.
+//! Reading one clip file with libhdf5 (the `hdf5` feature) and converting it to the
+//! unified layout.
 
 use std::fs::File as StdFile;
 use std::io::{Read, Seek, SeekFrom};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use hdf5_metno as hdf5;
 use hdf5_metno::types::{VarLenAscii, VarLenUnicode};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion};
-use vlia_core::action_chunk::ChunkSteps;
 use vlia_core::camera::PinholeIntrinsics;
 use vlia_core::data_sources::DatasetSourceConfig;
 use vlia_core::frames::{SourceFrame, to_first_camera_frame};
 use vlia_core::gaze_filter::{GazeFilterConfig, GazeSample, gaze_mask};
 use vlia_core::gaze_resample::resample_gaze;
-use vlia_core::sample_source::SampleSource;
-use vlia_core::{
-    ActionMask, CoreError, GazeLabel, GazePoint, Hand, HandMask, HandPose, Image, ImageSize,
-    Sample, UNIFIED_DIM, UnifiedVector,
-};
+use vlia_core::{GazePoint, Hand, HandMask, HandPose, UNIFIED_DIM};
 
+use super::Clip;
 use crate::error::{DataError, Result};
 use crate::lerobot::camera::decode_image;
-
-/// The frame rate the clips are taken to have when the config gives none (the tool stores
-/// none; EgoDex, its first source, is 30 Hz).
-pub const DEFAULT_CLIP_FPS: f64 = 30.0;
 
 /// The tips in VLIA's fingertip order (thumb, index, middle, ring, little).
 const TIPS: [&str; 5] = ["thumb4", "index4", "middle4", "ring4", "pinky4"];
@@ -57,170 +35,15 @@ fn cv_from_tool() -> Isometry3<f64> {
     )
 }
 
-/// One converted clip.
-#[derive(Debug, Clone)]
-struct Clip {
-    instruction: String,
-    jpegs: Vec<Vec<u8>>,
-    unified: Vec<UnifiedVector>,
-    hands: Vec<HandMask>,
-    gaze: Vec<GazeLabel>,
-}
-
-/// A folder of clips (or one clip file).
-#[derive(Debug, Clone)]
-pub struct GazeVlaClipSource {
-    root: PathBuf,
-    files: Vec<PathBuf>,
-    clips: Vec<Clip>,
-    image_size: ImageSize,
-    embodiment: String,
-}
-
-impl GazeVlaClipSource {
-    /// Reads and converts every `*.hdf5` / `*.h5` clip under `config.path` (sorted by
-    /// name), resampled to `fps` with `filter`.
-    pub fn open(config: &DatasetSourceConfig, fps: f64, filter: &GazeFilterConfig) -> Result<Self> {
-        let root = config.path.clone();
-        let files = clip_files(&root)?;
-        let source_fps = config.fps.unwrap_or(DEFAULT_CLIP_FPS);
-        let clips = files
-            .iter()
-            .map(|f| read_clip(f, config, source_fps, fps, filter))
-            .collect::<Result<Vec<_>>>()?;
-        let mut image_size = None;
-        for (clip, file) in clips.iter().zip(&files) {
-            let size = decode_image(&clip.jpegs[0])
-                .map_err(|m| DataError::invalid(file, "images", m))?
-                .size();
-            match image_size {
-                None => image_size = Some(size),
-                Some(s) if s != size => {
-                    return Err(DataError::invalid(
-                        file,
-                        "images",
-                        format!(
-                            "frames are {}x{}, earlier clips' {}x{}",
-                            size.width, size.height, s.width, s.height
-                        ),
-                    ));
-                }
-                Some(_) => {}
-            }
-        }
-        Ok(GazeVlaClipSource {
-            root,
-            files,
-            clips,
-            image_size: image_size.expect("clip_files finds at least one clip"),
-            embodiment: config.embodiment.clone(),
-        })
-    }
-
-    pub fn image_size(&self) -> ImageSize {
-        self.image_size
-    }
-
-    /// The clip files, in episode order.
-    pub fn files(&self) -> &[PathBuf] {
-        &self.files
-    }
-}
-
-impl SampleSource for GazeVlaClipSource {
-    fn describe(&self) -> String {
-        format!(
-            "GazeVLA HDF5 clips {} ({} clips)",
-            self.root.display(),
-            self.clips.len()
-        )
-    }
-
-    fn episode_lengths(&self) -> Vec<usize> {
-        self.clips.iter().map(|c| c.unified.len()).collect()
-    }
-
-    /// As GazeWorld's human clips: the hands at t as the state, those of t+1 ..= t+H as
-    /// the actions (the last repeated past the end), each step's hand presence its frame's.
-    fn sample(
-        &mut self,
-        episode: usize,
-        frame: usize,
-        horizon: usize,
-    ) -> vlia_core::Result<Sample> {
-        let mut sample = self.sample_without_image(episode, frame, horizon)?;
-        sample.image = decode_image(&self.clips[episode].jpegs[frame]).map_err(|m| {
-            CoreError::invalid(format!(
-                "{}: images[{frame}]: {m}",
-                self.files[episode].display()
-            ))
-        })?;
-        Ok(sample)
-    }
-
-    fn sample_without_image(
-        &mut self,
-        episode: usize,
-        frame: usize,
-        horizon: usize,
-    ) -> vlia_core::Result<Sample> {
-        let clip = self.clips.get(episode).ok_or_else(|| {
-            CoreError::invalid(format!("{} has no clip {episode}", self.describe()))
-        })?;
-        let last = clip.unified.len() - 1;
-        if frame > last {
-            return Err(CoreError::invalid(format!(
-                "{}: clip {episode} has {} frames, asked for frame {frame}",
-                self.describe(),
-                last + 1
-            )));
-        }
-        let steps = ChunkSteps::new(frame + 1, horizon, last);
-        Ok(Sample {
-            image: Image::placeholder(),
-            instruction: clip.instruction.clone(),
-            embodiment: self.embodiment.clone(),
-            state: clip.unified[frame],
-            actions: steps.frames.iter().map(|&s| clip.unified[s]).collect(),
-            action_mask: ActionMask::ALL,
-            hand_masks: steps.frames.iter().map(|&s| clip.hands[s]).collect(),
-            action_is_pad: steps.is_pad,
-            gaze: clip.gaze[frame],
-        })
-    }
-}
-
-/// The instruction of every clip under `root` (a folder of clips or one clip file), read
-/// without the frames.
-pub fn instructions(root: &Path) -> Result<Vec<String>> {
-    clip_files(root)?
-        .iter()
-        .map(|path| {
-            let file = hdf5::File::open(path)
-                .map_err(|e| DataError::invalid(path, "file", e.to_string()))?;
-            read_text(&file).map_err(|m| DataError::invalid(path, "text", m))
-        })
-        .collect()
-}
-
-fn clip_files(root: &Path) -> Result<Vec<PathBuf>> {
-    if root.is_file() {
-        return Ok(vec![root.to_path_buf()]);
-    }
-    let mut files: Vec<PathBuf> = std::fs::read_dir(root)
-        .map_err(DataError::io(root))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "hdf5" || e == "h5"))
-        .collect();
-    files.sort();
-    if files.is_empty() {
-        return Err(DataError::invalid(root, "clips", "no *.hdf5 or *.h5 files"));
-    }
-    Ok(files)
+/// The clip's instruction (its `text` attribute), without reading its frames.
+pub(super) fn read_instruction(path: &Path) -> Result<String> {
+    let file =
+        hdf5::File::open(path).map_err(|e| DataError::invalid(path, "file", e.to_string()))?;
+    read_text(&file).map_err(|m| DataError::invalid(path, "text", m))
 }
 
 /// Reads one clip file and converts it.
-fn read_clip(
+pub(super) fn read_clip(
     path: &Path,
     config: &DatasetSourceConfig,
     source_fps: f64,

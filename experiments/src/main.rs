@@ -24,6 +24,9 @@ enum Command {
         #[arg(long)]
         joints: bool,
     },
+    /// Print every config key with its type, default and doc comment (Markdown; the
+    /// output is docs/config.md).
+    ConfigReference,
     /// Validate an experiment TOML file and print every problem found.
     CheckConfig {
         /// The TOML file to check.
@@ -229,6 +232,10 @@ fn main() -> ExitCode {
     let registry = vlia_embodiments::builtin_registry();
     let result = match cli.command {
         Command::Embodiments { joints } => commands::embodiments::run(&registry, joints),
+        Command::ConfigReference => {
+            print!("{}", vlia_train::config_reference::markdown());
+            Ok(())
+        }
         Command::CheckConfig { file } => commands::check_config::run(&registry, &file),
         Command::EvalScripted { config } => commands::eval_scripted::run(&registry, &config),
         Command::HfLogits {

@@ -11,7 +11,9 @@ use crate::gaze::{GazeLabel, GazePoint, ImageSize};
 use crate::image::Image;
 
 /// Ranges of the random transform.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(deny_unknown_fields)]
 pub struct AugmentConfig {
     /// Side of the crop as a share of the image side (`[min, max]`; the authors: 0.95).

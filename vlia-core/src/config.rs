@@ -37,7 +37,7 @@ pub trait Validate {
 }
 
 /// `[[embodiments]]`: a registered body and its layout.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EmbodimentSpec {
     pub name: String,

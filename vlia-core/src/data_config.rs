@@ -10,7 +10,7 @@ use crate::gaze_filter::GazeFilterConfig;
 use crate::normalization::NormMode;
 
 /// `[data]`: processing and mixing.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct DataConfig {
     pub normalization: NormMode,

@@ -23,7 +23,7 @@ use crate::gaze::{GazePoint, ImageSize};
 use crate::sample_source::Role;
 
 /// The datasets of one run, by role (see [`crate::sample_source::TrainingSources`]).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DataSourcesConfig {
     /// Human demonstrations of grounding and pre-training (GazeWorld: in-the-wild clips).
@@ -56,7 +56,7 @@ impl DataSourcesConfig {
 }
 
 /// One dataset on disk and how its keys map to VLIA's inputs.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetSourceConfig {
     /// The dataset's root folder (relative paths are taken from the working directory);
@@ -112,7 +112,9 @@ impl DatasetSourceConfig {
 }
 
 /// The on-disk formats.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum DatasetFormat {
     /// LeRobot v2.1 or v3.0 (the version is read from `meta/info.json`).
@@ -124,7 +126,9 @@ pub enum DatasetFormat {
 }
 
 /// The order of a stored gaze point's coordinates.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum GazeOrder {
     /// (x, y): column, then row.
@@ -161,7 +165,9 @@ fn default_action_key() -> String {
 }
 
 /// Coordinates of a stored gaze point.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum GazeConvention {
     /// [-1, 1] with the image centre at (0, 0), as AV-ALOHA's `left_eye`.

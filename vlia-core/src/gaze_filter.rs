@@ -19,7 +19,9 @@ pub struct GazeSample {
 }
 
 /// Settings of the gaze filter.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(deny_unknown_fields)]
 pub struct GazeFilterConfig {
     /// Angular velocity (degrees per second) above which a sample belongs to a saccade.

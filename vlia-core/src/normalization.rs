@@ -19,7 +19,17 @@ use crate::sample_source::SampleSource;
 pub const MIN_SCALE: f32 = 1e-4;
 
 /// Which normaliser to apply.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum NormMode {
     /// (x - mean) / std.

@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 use vlia_core::config::{ConfigChecker, ConfigProblem};
 
 /// Model size presets.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 pub enum ModelPreset {
     /// For unit tests: a second or so per forward pass on one core.
     #[serde(rename = "tiny")]
@@ -26,7 +28,7 @@ pub enum ModelPreset {
 }
 
 /// How the intention (gaze) is turned into tokens.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum IntentionHeadConfig {
     /// Two tokens, x then y, each one of `bins` bins per axis.
@@ -46,7 +48,9 @@ impl Default for IntentionHeadConfig {
 }
 
 /// What conditions the action expert on samples without gaze labels (robot data).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum RobotIntention {
     /// The model's own predicted intention tokens (no gradient through the choice).
@@ -62,7 +66,7 @@ pub enum RobotIntention {
 }
 
 /// `[model]`: architecture and losses.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct ModelConfig {
     pub preset: ModelPreset,
@@ -104,7 +108,9 @@ pub struct ModelConfig {
 }
 
 /// The starting point of the intention tokens' embedding table.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum IntentionEmbedding {
     /// Independent random rows: a bin no training sample used stays random, so the
@@ -122,7 +128,9 @@ pub enum IntentionEmbedding {
 }
 
 /// How the predicted intention is read out.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum IntentionDecode {
     /// The centre of each token's most likely bin (the CoT tokens the expert sees).
@@ -135,7 +143,9 @@ pub enum IntentionDecode {
 
 /// `[model.size]`: per-tower sizes over the preset. The action expert shares attention
 /// with the decoder, so its depth and heads follow the decoder's.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSize {
     pub patch_size: Option<usize>,

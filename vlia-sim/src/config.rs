@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use vlia_core::config::{ConfigChecker, ConfigProblem};
 
 /// `[world]`: the embedded GazeWorld benchmark's data generation and closed-loop settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct WorldConfig {
     /// Side of the square head-camera images, pixels.

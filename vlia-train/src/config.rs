@@ -15,7 +15,7 @@ use vlia_heads::config::{IntentionEmbedding, IntentionHeadConfig, ModelConfig};
 use vlia_sim::config::WorldConfig;
 
 /// A whole experiment: one `vlia train` / `vlia eval` run.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentConfig {
     pub run: RunConfig,
@@ -35,7 +35,7 @@ pub struct ExperimentConfig {
 }
 
 /// `[run]`: naming, seeding and output.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RunConfig {
     /// Name of the run; also the name of its output folder.
@@ -49,7 +49,9 @@ pub struct RunConfig {
 }
 
 /// How the action loss averages its squared errors over a batch (`train.action_loss_average`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum ActionLossAverage {
     /// One mean over every counted action value: a sample weighs as much as it has
@@ -69,7 +71,7 @@ pub enum ActionLossAverage {
 /// on-task or, at `data.posttrain_wild_share`, in the wild (`steps`). Each phase has its
 /// own warm-up and cosine decay and starts with a fresh optimiser, as the paper trains
 /// them separately.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     /// Gaze-first steps before pre-training: only the intention loss (weight 1, the action
@@ -145,7 +147,7 @@ pub struct TrainConfig {
 /// `[train.lora]`: LoRA adapters (Burn's `Lora`: `W + alpha / rank * A B`, B starting at 0)
 /// on the projections named in `targets`. Every other weight is frozen, except the parts
 /// listed in `fully_trained`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LoraConfig {
     pub rank: usize,
@@ -163,7 +165,7 @@ pub struct LoraConfig {
 
 /// Projections LoRA can adapt: the query, key, value and output projections of a
 /// tower's attention, or its MLP's.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LoraTarget {
     VisionAttention,
@@ -186,7 +188,7 @@ impl LoraTarget {
 }
 
 /// Parts of the model that can be trained in full beside the adapters.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum TrainedPart {
     Vision,
@@ -229,7 +231,7 @@ impl Default for TrainConfig {
 }
 
 /// `[eval]`: closed-loop trial counts.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct EvalConfig {
     /// In-distribution trials (the paper: 20).

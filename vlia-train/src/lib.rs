@@ -6,6 +6,7 @@
 pub mod batches;
 pub mod checkpoint;
 pub mod config;
+pub mod config_reference;
 pub mod data_parallel;
 pub mod ema;
 pub mod error;

@@ -20,8 +20,8 @@ pub fn merge_heads(x: Tensor<4>) -> Tensor<3> {
 /// Grouped-query attention: query head `h` attends with key / value head
 /// `h / (heads / kv_heads)`. The query heads that share a key head are stacked along the
 /// query axis, so each key head is one matrix product and keys and values are never
-/// repeated (repeating them was 2.4% of a training step in copies, docs/lab-notebook.md session
-/// 12). The same attention as [`attend`] on keys and values repeated per query head.
+/// repeated (repeating them was 2.4% of a training step in copies, the lab notebook,
+/// 2026-12-15). The same attention as [`attend`] on keys and values repeated per query head.
 ///
 /// # Shapes
 /// - q: `[batch, heads, seq_q, head_dim]`; k, v: `[batch, kv_heads, seq_k, head_dim]`

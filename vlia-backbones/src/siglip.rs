@@ -160,8 +160,8 @@ impl Siglip {
     /// The patch-embedding convolution, whose stride is its kernel, as what it is: each
     /// non-overlapping `p x p` patch (channel-major, as the kernel is laid out) times the
     /// kernel seen as a `[3 p p, width]` matrix, through the fused product (flex ran the
-    /// convolution as a general 3-D one: 3.6% of a `tiny64` training step, perf, session
-    /// 18). Images whose side is not a multiple of `p` take the convolution, which drops
+    /// convolution as a general 3-D one: 3.6% of a `tiny64` training step, perf, the lab
+    /// notebook, 2026-12-18). Images whose side is not a multiple of `p` take the convolution, which drops
     /// the border as before.
     ///
     /// # Shapes

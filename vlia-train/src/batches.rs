@@ -93,6 +93,9 @@ impl TrainingData {
 
     /// A line for the log: how often human draws land on intention frames.
     pub fn intention_share_summary(&self, intention_share: Option<f64>) -> String {
+        if self.wild.is_empty() && self.on_task.is_empty() {
+            return "no human frames: the run draws robot samples only".into();
+        }
         let share = |frames: &HumanFrames, what: &str| {
             if frames.is_empty() {
                 format!("no {what} frames")

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use vlia_eval::interval::Rate;
 use vlia_eval::significance::fisher_greater;
 
-use super::variant::VariantResult;
+use super::variant::{VariantResult, split_key};
 
 /// One `[[ablation.comparisons]]` entry.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -85,7 +85,7 @@ fn pooled(row: &VariantResult, splits: &[String]) -> Rate {
         .report
         .closed_loop
         .iter()
-        .filter(|s| splits.contains(&s.split.to_lowercase().replace('-', "_")))
+        .filter(|s| splits.contains(&split_key(&s.split)))
         .fold((0, 0), |(k, n), s| {
             (k + s.success.successes, n + s.success.trials)
         });

@@ -10,6 +10,11 @@ use vlia_heads::config::IntentionDecode;
 use vlia_sim::human_demo::ClipPhase;
 use vlia_train::config::ExperimentConfig;
 
+/// The key of a split's name in summaries and comparisons (`OOD-Object` -> `ood_object`).
+pub fn split_key(name: &str) -> String {
+    name.to_lowercase().replace('-', "_")
+}
+
 /// One evaluated variant.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct VariantResult {
@@ -74,7 +79,7 @@ impl VariantSummary {
                 .closed_loop
                 .iter()
                 .map(|s| {
-                    let key = format!("{prefix}_{}", s.split.to_lowercase().replace('-', "_"));
+                    let key = format!("{prefix}_{}", split_key(&s.split));
                     (key, Some(value(s)).filter(|v| v.is_finite()))
                 })
                 .collect()

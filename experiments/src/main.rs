@@ -158,9 +158,10 @@ enum Command {
         host: String,
         #[arg(long, default_value_t = 8000)]
         port: u16,
-        /// Key of the head camera under the request's `images`.
-        #[arg(long, default_value = "cam_high")]
-        image_key: String,
+        /// Key of the gaze (head) camera under the request's `images` [default: the
+        /// model's `gaze_camera`, cam_high unless the config names another].
+        #[arg(long)]
+        image_key: Option<String>,
         /// Override the config's chain-of-thought setting.
         #[arg(long)]
         cot: Option<bool>,

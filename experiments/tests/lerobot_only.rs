@@ -89,6 +89,7 @@ fn a_lerobot_only_config_trains_without_a_world_and_its_checkpoint_acts() {
     let output = trained
         .infer(&Observation {
             image: sample.image.clone(),
+            views: Default::default(),
             instruction: sample.instruction.clone(),
             embodiment: "aloha".into(),
             state: trained

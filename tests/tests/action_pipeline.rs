@@ -32,6 +32,7 @@ impl Policy for ThroughPipeline {
         let to_unified = |v: &[f32]| robot.to_unified(v).map_err(|e| fail(e.to_string()));
         let sample = vlia_core::Sample {
             image: observation.image.clone(),
+            views: Default::default(),
             instruction: observation.instruction.clone(),
             embodiment: observation.embodiment.clone(),
             state: to_unified(&observation.state)?,

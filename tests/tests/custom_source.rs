@@ -61,6 +61,7 @@ impl SampleSource for Replay {
         let steps = ChunkSteps::new(frame + 1, horizon, self.states.len() - 1);
         Ok(Sample {
             image: Image::black(ImageSize::new(32, 32)?),
+            views: Default::default(),
             instruction: INSTRUCTION.into(),
             embodiment: "aloha".into(),
             state: self.states[frame],

@@ -110,30 +110,43 @@ impl PaliGemma {
 #[derive(Clone, Debug)]
 pub struct PrefixCache {
     pub kv: KvCache,
-    /// Per sample, per prefix position (image tokens, then text tokens).
+    /// Per sample, per prefix position (each camera's image tokens, then text tokens).
     pub valid: Vec<Vec<bool>>,
 }
 
 impl vlia_core::Backbone for PaliGemma {
     type Cache = PrefixCache;
 
-    /// `[image tokens][text tokens]` in one bidirectional block; padded text positions
-    /// are masked out as keys.
+    /// `[camera 1 tokens] .. [camera C tokens][text tokens]` in one bidirectional block,
+    /// every camera through the same vision tower (as pi0 does); absent cameras' and
+    /// padded text positions are masked out as keys.
     fn encode_prefix(
         &self,
-        images: Tensor<4>,
+        images: Tensor<5>,
+        image_present: &[Vec<bool>],
         tokens: Tensor<2, Int>,
         token_valid: &[Vec<bool>],
     ) -> PrefixCache {
-        let embeds = self.prefix_embeddings(images, tokens);
-        let [b, p, _] = embeds.dims();
+        let [b, cameras, channels, h, w] = images.dims();
+        let image = self.image_embeddings(images.reshape([b * cameras, channels, h, w]));
+        let [_, patches, width] = image.dims();
+        let embeds = Tensor::cat(
+            vec![
+                image.reshape([b, cameras * patches, width]),
+                self.decoder.embed(tokens),
+            ],
+            1,
+        );
+        let p = embeds.dims()[1];
         let device = embeds.device();
-        let n_image = p - token_valid.first().map_or(0, Vec::len);
-        let valid: Vec<Vec<bool>> = token_valid
+        let valid: Vec<Vec<bool>> = image_present
             .iter()
-            .map(|t| {
-                std::iter::repeat_n(true, n_image)
-                    .chain(t.iter().copied())
+            .zip(token_valid)
+            .map(|(present, text)| {
+                present
+                    .iter()
+                    .flat_map(|&camera| std::iter::repeat_n(camera, patches))
+                    .chain(text.iter().copied())
                     .collect()
             })
             .collect();

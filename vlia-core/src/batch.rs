@@ -13,8 +13,13 @@ pub struct Batch {
     /// Action horizon H.
     pub horizon: usize,
     pub image_size: ImageSize,
-    /// `[B, 3, height, width]` in [-1, 1].
+    /// Cameras per sample C: the gaze camera, then the views [`Batch::collate_views`]
+    /// was given, in that order.
+    pub cameras: usize,
+    /// `[B, C, 3, height, width]` in [-1, 1]; an absent camera's block is zeros.
     pub images: Vec<f32>,
+    /// `[B, C]`: whether the sample has each camera (the gaze camera always).
+    pub camera_present: Vec<bool>,
     pub instructions: Vec<String>,
     pub embodiments: Vec<String>,
     /// `[B, 48]`.
@@ -39,21 +44,29 @@ pub struct Batch {
 }
 
 impl Batch {
-    /// Stacks samples. Errors on an empty slice, an invalid sample, or samples whose image
-    /// size or horizon differ from the first one's.
+    /// Stacks samples of one camera (see [`Batch::collate_views`]).
     pub fn collate(samples: &[Sample]) -> Result<Batch> {
+        Self::collate_views(samples, &[])
+    }
+
+    /// Stacks samples: the gaze camera, then the cameras `views` in order. Errors on an
+    /// empty slice, an invalid sample, samples whose image size or horizon differ from
+    /// the first one's, and a sample holding a camera that `views` does not list.
+    pub fn collate_views(samples: &[Sample], views: &[String]) -> Result<Batch> {
         let Some(first) = samples.first() else {
             return Err(CoreError::invalid("cannot collate an empty batch"));
         };
         let (image_size, horizon) = (first.image.size(), first.horizon());
         let b = samples.len();
+        let cameras = 1 + views.len();
+        let pixels = 3 * image_size.width as usize * image_size.height as usize;
         let mut batch = Batch {
             size: b,
             horizon,
             image_size,
-            images: Vec::with_capacity(
-                b * 3 * image_size.width as usize * image_size.height as usize,
-            ),
+            cameras,
+            images: Vec::with_capacity(b * cameras * pixels),
+            camera_present: Vec::with_capacity(b * cameras),
             instructions: Vec::with_capacity(b),
             embodiments: Vec::with_capacity(b),
             states: Vec::with_capacity(b * UNIFIED_DIM),
@@ -78,7 +91,34 @@ impl Batch {
                     horizon
                 )));
             }
+            if let Some(name) = s.views.keys().find(|name| !views.contains(name)) {
+                return Err(CoreError::invalid(format!(
+                    "sample {i} has camera `{name}`, which the model does not take (it takes the gaze camera and {views:?})"
+                )));
+            }
             batch.images.extend(s.image.to_chw_signed());
+            batch.camera_present.push(true);
+            for name in views {
+                match s.views.get(name) {
+                    Some(view) if view.size() == image_size => {
+                        batch.images.extend(view.to_chw_signed());
+                        batch.camera_present.push(true);
+                    }
+                    Some(view) => {
+                        return Err(CoreError::invalid(format!(
+                            "sample {i}: camera `{name}` is {}x{}, the gaze camera {}x{} (fit every camera to the model's input first)",
+                            view.size().width,
+                            view.size().height,
+                            image_size.width,
+                            image_size.height
+                        )));
+                    }
+                    None => {
+                        batch.images.extend(std::iter::repeat_n(0.0, pixels));
+                        batch.camera_present.push(false);
+                    }
+                }
+            }
             batch.instructions.push(s.instruction.clone());
             batch.embodiments.push(s.embodiment.clone());
             batch.states.extend_from_slice(&s.state);
@@ -163,13 +203,16 @@ impl Batch {
             )));
         }
         let per = |width: usize| rows.start * width..rows.end * width;
-        let pixels = 3 * self.image_size.width as usize * self.image_size.height as usize;
+        let pixels =
+            self.cameras * 3 * self.image_size.width as usize * self.image_size.height as usize;
         let steps = self.horizon * UNIFIED_DIM;
         Ok(Batch {
             size: rows.len(),
             horizon: self.horizon,
             image_size: self.image_size,
+            cameras: self.cameras,
             images: self.images[per(pixels)].to_vec(),
+            camera_present: self.camera_present[per(self.cameras)].to_vec(),
             instructions: self.instructions[rows.clone()].to_vec(),
             embodiments: self.embodiments[rows.clone()].to_vec(),
             states: self.states[per(UNIFIED_DIM)].to_vec(),
@@ -193,6 +236,7 @@ mod tests {
     fn sample(horizon: usize, hands: HandMask, gaze: GazeLabel) -> Sample {
         Sample {
             image: Image::black(ImageSize::new(4, 2).unwrap()),
+            views: Default::default(),
             instruction: "put the red cube on the plate".into(),
             embodiment: "human_hands".into(),
             state: [0.5; UNIFIED_DIM],

@@ -5,7 +5,9 @@
 //! [data.sources.robot]
 //! path = "datasets/gazeworld/robot"   # a LeRobot v2.1 or v3.0 root (meta/info.json)
 //! embodiment = "aloha"                # listed in [[embodiments]]; its layout is used
-//! image_key = "observation.images.head"
+//! image_key = "observation.images.head"   # the gaze camera (model.gaze_camera)
+//! [data.sources.robot.cameras]             # the model's other cameras, if any
+//! cam_left_wrist = "observation.images.left_wrist"
 //!
 //! [data.sources.posttrain_human]
 //! path = "datasets/gazeworld/human_on_task"
@@ -14,6 +16,7 @@
 //! gaze_convention = "centered"
 //! ```
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
@@ -68,9 +71,15 @@ pub struct DatasetSourceConfig {
     /// Registry name of the embodiment that recorded it; it must be listed in
     /// `[[embodiments]]`, whose layout the samples are written in.
     pub embodiment: String,
-    /// The head-camera image feature (an `image` or `video` feature).
+    /// The gaze camera's feature (an `image` or `video` feature): the head camera of a
+    /// robot, the egocentric camera of human clips.
     #[serde(default = "default_image_key")]
     pub image_key: String,
+    /// The model's other cameras (`model.cameras`) in this dataset: camera name =
+    /// feature. A camera the model takes and this map leaves out is absent from every
+    /// frame of the dataset, and masked out of the model's prefix.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub cameras: BTreeMap<String, String>,
     /// The native state feature (the embodiment's state dimension).
     #[serde(default = "default_state_key")]
     pub state_key: String,
@@ -101,6 +110,7 @@ impl DatasetSourceConfig {
             format: DatasetFormat::default(),
             embodiment: embodiment.into(),
             image_key: default_image_key(),
+            cameras: BTreeMap::new(),
             state_key: default_state_key(),
             action_key: default_action_key(),
             gaze_key: None,

@@ -48,6 +48,7 @@ mod tests {
         mask.0[0] = true;
         let mut sample = Sample {
             image: Image::black(ImageSize::new(4, 4).unwrap()),
+            views: Default::default(),
             instruction: String::new(),
             embodiment: "x".into(),
             state,

@@ -44,6 +44,7 @@ pub mod grad_sum;
 pub mod hand_pose;
 pub mod image;
 pub mod io;
+pub mod letterbox;
 pub mod lr_schedule;
 pub mod mixture;
 pub mod model_traits;

@@ -121,11 +121,13 @@ pub trait Backbone {
     /// per-layer KV cache for transformer backbones).
     type Cache;
 
-    /// Runs the prefix: `images` `[B, 3, H, W]` in [-1, 1], `tokens` `[B, T]`, and per
-    /// sample which of the T tokens are real (padding is never attended to).
+    /// Runs the prefix: `images` `[B, C, 3, H, W]` in [-1, 1] (C cameras), per sample
+    /// which of the C cameras are present, `tokens` `[B, T]`, and per sample which of
+    /// the T tokens are real. Absent cameras and padding are never attended to.
     fn encode_prefix(
         &self,
-        images: Tensor<4>,
+        images: Tensor<5>,
+        image_present: &[Vec<bool>],
         tokens: Tensor<2, Int>,
         token_valid: &[Vec<bool>],
     ) -> Self::Cache;

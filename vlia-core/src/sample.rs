@@ -1,15 +1,25 @@
 //! Training samples and inference observations.
 
+use std::collections::BTreeMap;
+
 use crate::action_layout::{ActionMask, HandMask, UnifiedVector};
 use crate::error::{CoreError, Result, check_finite};
 use crate::gaze::{GazeLabel, GazePoint};
 use crate::image::Image;
 
+/// The images of a frame's cameras other than the gaze camera, by camera name
+/// (`[model] cameras`). A camera the model takes but the frame lacks (human clips have
+/// one camera) is simply absent: its block of the prefix is masked out.
+pub type Views = BTreeMap<String, Image>;
+
 /// One training example in the unified layout, whatever embodiment it came from.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sample {
-    /// The egocentric (head) camera image at time t.
+    /// The gaze camera's image at time t (the egocentric camera of human clips, the head
+    /// camera of robots): the intention is a pixel of it.
     pub image: Image,
+    /// The frame's other cameras.
+    pub views: Views,
     /// The task instruction.
     pub instruction: String,
     /// Registry name of the embodiment that produced the sample.
@@ -81,7 +91,10 @@ impl Sample {
 /// one (the policy converts through its embodiment).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Observation {
+    /// The gaze camera's image, any size (the policy fits it to the model's input).
     pub image: Image,
+    /// The other cameras the robot has, by name.
+    pub views: Views,
     pub instruction: String,
     /// Registry name of the embodiment acting.
     pub embodiment: String,

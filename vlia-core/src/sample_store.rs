@@ -42,6 +42,11 @@ pub fn write_samples(path: &Path, samples: &[Sample]) -> Result<()> {
     for (i, s) in samples.iter().enumerate() {
         s.validate()
             .map_err(|e| CoreError::invalid(format!("sample {i}: {e}")))?;
+        if let Some(name) = s.views.keys().next() {
+            return Err(CoreError::invalid(format!(
+                "sample {i} has camera `{name}`: this format holds one camera per sample (write a LeRobot dataset to keep several)"
+            )));
+        }
         if s.image.size() != size || s.horizon() != horizon {
             return Err(CoreError::invalid(format!(
                 "sample {i} differs in image size or horizon from sample 0"
@@ -242,6 +247,7 @@ pub fn read_samples(path: &Path) -> Result<Vec<Sample>> {
                 size,
                 images.data()[i * image_len..(i + 1) * image_len].to_vec(),
             )?,
+            views: Default::default(),
             instruction: instructions[i].clone(),
             embodiment: embodiments[i].clone(),
             state: unified(&states[i * UNIFIED_DIM..(i + 1) * UNIFIED_DIM]),
@@ -285,6 +291,7 @@ mod tests {
         let size = ImageSize::new(3, 2).unwrap();
         Sample {
             image: Image::new(size, (0..18).map(|b| (b * 7 + i) as u8).collect()).unwrap(),
+            views: Default::default(),
             instruction: format!("put the red cube on the plate {i}"),
             embodiment: if i.is_multiple_of(2) {
                 "human_hands".into()

@@ -1,14 +1,18 @@
 //! The one transform between samples as the data holds them and as the model sees them,
-//! both ways: on each embodiment's delta mask the actions become `action - state`, then
+//! both ways: the image is resized with padding to the model's input (its gaze label
+//! with it), on each embodiment's delta mask the actions become `action - state`, then
 //! state and actions are normalised; a predicted chunk is unnormalised and gets the state
-//! back. Training, evaluation and serving all go through it, so the two directions can
-//! never drift apart.
+//! back, a predicted gaze point goes back to the camera's pixels. Training, evaluation
+//! and serving all go through it, so the two directions can never drift apart.
 
 use std::collections::BTreeMap;
 
 use crate::action_layout::{ActionMask, UnifiedVector};
 use crate::delta_actions::{from_delta, to_delta};
 use crate::error::Result;
+use crate::gaze::{GazePoint, ImageSize};
+use crate::image::Image;
+use crate::letterbox::Letterbox;
 use crate::normalization::{DatasetStats, NormMode};
 use crate::sample::Sample;
 
@@ -24,27 +28,70 @@ pub fn apply_deltas(masks: &DeltaMasks, sample: &mut Sample) {
     }
 }
 
-/// Deltas and normalisation of one run.
+/// Image size, deltas and normalisation of one run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SampleTransform {
     pub mode: NormMode,
     pub stats: DatasetStats,
     pub delta_masks: DeltaMasks,
+    /// The model's input image size (`model.image_size`).
+    pub image_size: ImageSize,
 }
 
 impl SampleTransform {
-    pub fn new(mode: NormMode, stats: DatasetStats, delta_masks: DeltaMasks) -> Self {
+    pub fn new(
+        mode: NormMode,
+        stats: DatasetStats,
+        delta_masks: DeltaMasks,
+        image_size: ImageSize,
+    ) -> Self {
         SampleTransform {
             mode,
             stats,
             delta_masks,
+            image_size,
         }
     }
 
-    /// Data to model: deltas on the embodiment's mask, then state and actions normalised.
+    /// Data to model: the image fitted to the model's input, deltas on the embodiment's
+    /// mask, then state and actions normalised.
     pub fn apply(&self, sample: &mut Sample) -> Result<()> {
+        self.fit_image(sample);
         apply_deltas(&self.delta_masks, sample);
         self.stats.normalize_sample(self.mode, sample)
+    }
+
+    /// The first step of [`SampleTransform::apply`] on its own: the image resized with
+    /// padding to the model's input and the gaze label moved with it (nothing to do when
+    /// the sizes match). Training runs it before augmenting, which is cheaper on the
+    /// smaller image.
+    pub fn fit_image(&self, sample: &mut Sample) {
+        if sample.image.size() != self.image_size {
+            let letterbox = self.letterbox(sample.image.size());
+            sample.image = letterbox.apply(&sample.image);
+            sample.gaze = letterbox.label_to_model(sample.gaze);
+        }
+        for view in sample.views.values_mut() {
+            if view.size() != self.image_size {
+                *view = self.letterbox(view.size()).apply(view);
+            }
+        }
+    }
+
+    /// Where an image of `source` size lands in the model's input.
+    pub fn letterbox(&self, source: ImageSize) -> Letterbox {
+        Letterbox::new(source, self.image_size)
+    }
+
+    /// An observation's image as the model takes it, with the mapping between the two.
+    pub fn model_image(&self, image: &Image) -> (Image, Letterbox) {
+        let letterbox = self.letterbox(image.size());
+        (letterbox.apply(image), letterbox)
+    }
+
+    /// A point predicted in the model's input, in the pixels of a `source`-sized image.
+    pub fn gaze_to_source(&self, source: ImageSize, point: GazePoint) -> GazePoint {
+        self.letterbox(source).to_source(point)
     }
 
     /// An observation's unified state as the model takes it.
@@ -105,6 +152,7 @@ mod tests {
             NormMode::ZScore,
             stats,
             DeltaMasks::from([("arm".to_string(), mask)]),
+            ImageSize::new(4, 4).unwrap(),
         );
         let state: UnifiedVector = std::array::from_fn(|i| (i as f32).sin());
         let actions: Vec<UnifiedVector> = (0..3)
@@ -112,6 +160,7 @@ mod tests {
             .collect();
         let mut sample = Sample {
             image: Image::black(ImageSize::new(4, 4).unwrap()),
+            views: Default::default(),
             instruction: String::new(),
             embodiment: "arm".into(),
             state,

@@ -139,7 +139,7 @@ pub fn predict(
                 transform.apply(&mut s).map(|()| s)
             })
             .collect::<vlia_core::Result<_>>()?;
-        let batch = Batch::collate(&normalized)?;
+        let batch = Batch::collate_views(&normalized, &setup.builder.views)?;
         let inputs = setup.builder.inputs(&batch, device)?;
         let noise = normal_tensor(
             &mut rng,
@@ -162,12 +162,14 @@ pub fn predict(
             .map_err(|e| RunError::Invalid(format!("{e:?}")))?;
         let per_sample = config.model.horizon * UNIFIED_DIM;
         for (i, (clip, t, sample)) in chunk.iter().enumerate() {
-            let size = sample.image.size();
+            // Decoded in the model's pixels, reported in the camera's.
+            let (head, model_size) = (&setup.builder.head, transform.image_size);
+            let to_source = |p| transform.gaze_to_source(sample.image.size(), p);
             let (gaze, gaze_expected) =
                 match (result.intention.get(i), result.intention_probs.get(i)) {
                     (Some(tokens), Some(probs)) if !tokens.is_empty() => (
-                        Some(setup.builder.head.decode(tokens, size)?),
-                        Some(setup.builder.head.decode_expected(probs, size)?),
+                        Some(to_source(head.decode(tokens, model_size)?)),
+                        Some(to_source(head.decode_expected(probs, model_size)?)),
                     ),
                     _ => (None, None),
                 };

@@ -70,7 +70,8 @@ fn config(preset: &str) -> VliaConfig {
 fn batch(b: usize, image: usize, device: &Device) -> (VliaInputs, VliaTargets) {
     let mut rng = StdRng::seed_from_u64(0);
     let inputs = VliaInputs {
-        images: normal_tensor(&mut rng, [b, 3, image, image], device).clamp(-1.0, 1.0),
+        images: normal_tensor(&mut rng, [b, 1, 3, image, image], device).clamp(-1.0, 1.0),
+        image_present: vec![vec![true]; b],
         text: Tensor::<2, Int>::ones([b, TEXT], device),
         text_valid: vec![(0..TEXT).map(|i| i < 8).collect(); b],
         states: normal_tensor(&mut rng, [b, 48], device),

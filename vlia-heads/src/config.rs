@@ -105,7 +105,24 @@ pub struct ModelConfig {
     /// render size, `world.image_size`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub image_size: Option<u32>,
+    /// The cameras the model sees, each its own block of image tokens in the prefix
+    /// through the one vision tower (the gaze camera's block first, then the others in
+    /// this order). A frame that lacks a camera has its block masked out. Absent: one
+    /// camera, `gaze_camera`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<String>,
+    /// The camera the intention is a pixel of: a robot's head camera, the egocentric
+    /// camera of human clips (which have no other). `vlia serve` reads it from
+    /// `images/<gaze_camera>` unless `--image-key` names another key.
+    pub gaze_camera: String,
 }
+
+/// The gaze camera's name unless `model.gaze_camera` says otherwise: openpi's name of
+/// ALOHA's top camera.
+pub const DEFAULT_GAZE_CAMERA: &str = "cam_high";
+
+/// More cameras than a robot plausibly has; each adds a block of image tokens.
+const MAX_CAMERAS: usize = 8;
 
 /// The starting point of the intention tokens' embedding table.
 #[derive(
@@ -185,11 +202,48 @@ impl Default for ModelConfig {
             tokenizer: None,
             vocabulary: None,
             image_size: None,
+            cameras: Vec::new(),
+            gaze_camera: DEFAULT_GAZE_CAMERA.to_string(),
         }
     }
 }
 
 impl ModelConfig {
+    /// The cameras other than the gaze camera, in prefix order.
+    pub fn views(&self) -> Vec<String> {
+        self.cameras
+            .iter()
+            .filter(|c| **c != self.gaze_camera)
+            .cloned()
+            .collect()
+    }
+
+    fn check_cameras(&self, c: &mut ConfigChecker) {
+        c.check(!self.gaze_camera.trim().is_empty(), "gaze_camera", || {
+            "must name a camera".into()
+        });
+        if self.cameras.is_empty() {
+            return;
+        }
+        c.check(self.cameras.len() <= MAX_CAMERAS, "cameras", || {
+            format!("at most {MAX_CAMERAS} cameras, got {}", self.cameras.len())
+        });
+        c.check(self.cameras.contains(&self.gaze_camera), "cameras", || {
+            format!(
+                "must include the gaze camera `{}` (model.gaze_camera), got {:?}",
+                self.gaze_camera, self.cameras
+            )
+        });
+        for (i, name) in self.cameras.iter().enumerate() {
+            c.check(!name.trim().is_empty(), "cameras", || {
+                format!("camera {i} has an empty name")
+            });
+            c.check(!self.cameras[..i].contains(name), "cameras", || {
+                format!("`{name}` is listed twice")
+            });
+        }
+    }
+
     pub fn check(&self, problems: &mut Vec<ConfigProblem>) {
         let mut c = ConfigChecker {
             prefix: "model",
@@ -209,6 +263,7 @@ impl ModelConfig {
         );
         c.in_range("lambda_intent", self.lambda_intent, 0.0, 1e6);
         c.in_range("intention_dropout", self.intention_dropout, 0.0, 1.0);
+        self.check_cameras(&mut c);
         match self.intention_head {
             IntentionHeadConfig::AxisBins { bins } => {
                 c.check((2..=4096).contains(&bins), "intention_head.bins", || {

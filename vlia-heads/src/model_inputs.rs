@@ -24,6 +24,8 @@ pub struct InputBuilder {
     pub text_len: usize,
     /// `model.intention_label_sigma_px`: > 0 gives soft intention targets.
     pub label_sigma_px: f32,
+    /// The cameras after the gaze camera, in prefix order (`model.cameras`).
+    pub views: Vec<String>,
 }
 
 impl InputBuilder {
@@ -46,6 +48,7 @@ impl InputBuilder {
             embodiments,
             text_len: crate::model_config::text_len(model.preset),
             label_sigma_px: model.intention_label_sigma_px as f32,
+            views: model.views(),
         })
     }
 
@@ -110,14 +113,27 @@ impl InputBuilder {
             batch.image_size.height as usize,
             batch.image_size.width as usize,
         );
-        let images =
-            Tensor::<1>::from_floats(batch.images.as_slice(), device).reshape([b, 3, h, w]);
+        let cameras = 1 + self.views.len();
+        if batch.cameras != cameras {
+            return Err(HeadsError::Invalid(format!(
+                "the batch holds {} cameras per sample, the model takes {cameras} (the gaze camera and {:?}): collate it with the model's views",
+                batch.cameras, self.views
+            )));
+        }
+        let images = Tensor::<1>::from_floats(batch.images.as_slice(), device)
+            .reshape([b, cameras, 3, h, w]);
+        let image_present = batch
+            .camera_present
+            .chunks_exact(cameras)
+            .map(<[bool]>::to_vec)
+            .collect();
         let (text, text_valid) = self.text(&batch.instructions, device)?;
         let states =
             Tensor::<1>::from_floats(batch.states.as_slice(), device).reshape([b, UNIFIED_DIM]);
         let (embodiments, action_dims) = self.embodiment_tensors(&batch.embodiments, device)?;
         Ok(VliaInputs {
             images,
+            image_present,
             text,
             text_valid,
             states,

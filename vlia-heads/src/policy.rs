@@ -1,13 +1,16 @@
 //! A trained VLIA model as a [`Policy`]: observation in, gaze point and native action
-//! chunk out. Normalisation, tokenisation and the embodiment's layout conversion happen
-//! here, so simulators, servers and robots only ever see native vectors.
+//! chunk out. Image fitting, normalisation, tokenisation and the embodiment's layout
+//! conversion happen here, so simulators, servers and robots only ever see their own
+//! camera pixels and native vectors.
 
 use burn::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 
 use vlia_core::sample_transform::SampleTransform;
-use vlia_core::{Observation, Policy, PolicyError, PolicyOutput, UNIFIED_DIM, UnifiedVector};
+use vlia_core::{
+    Image, Observation, Policy, PolicyError, PolicyOutput, UNIFIED_DIM, UnifiedVector,
+};
 
 use crate::config::IntentionDecode;
 use crate::model_inputs::InputBuilder;
@@ -78,10 +81,11 @@ impl VliaPolicy {
         let state = self
             .transform
             .model_state(&observation.embodiment, &unified_state)?;
+        // Intentions are given and reported in the camera's pixels, predicted in the model's.
         let size = observation.image.size();
-        let images =
-            Tensor::<1>::from_floats(observation.image.to_chw_signed().as_slice(), &self.device)
-                .reshape([1, 3, size.height as usize, size.width as usize]);
+        let (image, letterbox) = self.transform.model_image(&observation.image);
+        let model_size = image.size();
+        let (images, image_present) = self.camera_tensor(&image, observation)?;
         let (text, text_valid) = self
             .builder
             .text(std::slice::from_ref(&observation.instruction), &self.device)?;
@@ -90,6 +94,7 @@ impl VliaPolicy {
             .embodiment_tensors(std::slice::from_ref(&observation.embodiment), &self.device)?;
         let inputs = VliaInputs {
             images,
+            image_present: vec![image_present],
             text,
             text_valid,
             states: Tensor::<1>::from_floats(state.as_slice(), &self.device)
@@ -111,7 +116,8 @@ impl VliaPolicy {
                         size.width, size.height
                     )));
                 }
-                IntentionChoice::Given(vec![self.builder.head.encode(point, size)?])
+                let point = letterbox.to_model(point);
+                IntentionChoice::Given(vec![self.builder.head.encode(point, model_size)?])
             }
             (None, Some(temperature)) => IntentionChoice::Sample { temperature },
             (None, None) => IntentionChoice::Greedy,
@@ -127,12 +133,13 @@ impl VliaPolicy {
         // A given intention is reported as given; a predicted one as `intention_decode` says.
         let gaze = match (out.intention.first(), out.intention_probs.first()) {
             (Some(tokens), Some(probs)) if !tokens.is_empty() => {
-                Some(match (observation.intention, self.intention_decode) {
+                let point = match (observation.intention, self.intention_decode) {
                     (None, IntentionDecode::Expected) => {
-                        self.builder.head.decode_expected(probs, size)?
+                        self.builder.head.decode_expected(probs, model_size)?
                     }
-                    _ => self.builder.head.decode(tokens, size)?,
-                })
+                    _ => self.builder.head.decode(tokens, model_size)?,
+                };
+                Some(letterbox.to_source(point))
             }
             _ => None,
         };
@@ -155,6 +162,54 @@ impl VliaPolicy {
             output: PolicyOutput { gaze, actions },
             intention_tokens: out.intention.into_iter().next().unwrap_or_default(),
         })
+    }
+
+    /// `[1, C, 3, H, W]`: the fitted gaze-camera `image`, then each of the model's other
+    /// cameras from `observation.views` (fitted; zeros and masked where absent).
+    fn camera_tensor(
+        &self,
+        image: &Image,
+        observation: &Observation,
+    ) -> crate::error::Result<(Tensor<5>, Vec<bool>)> {
+        if let Some(name) = observation
+            .views
+            .keys()
+            .find(|name| !self.builder.views.contains(name))
+        {
+            return Err(crate::error::HeadsError::Invalid(format!(
+                "the observation has camera `{name}`, which the model does not take (it takes {:?} besides the gaze camera)",
+                self.builder.views
+            )));
+        }
+        let size = image.size();
+        let pixels = 3 * size.width as usize * size.height as usize;
+        let mut values = image.to_chw_signed();
+        let mut present = vec![true];
+        for name in &self.builder.views {
+            match observation.views.get(name) {
+                Some(view) => {
+                    values.extend(
+                        self.transform
+                            .letterbox(view.size())
+                            .apply(view)
+                            .to_chw_signed(),
+                    );
+                    present.push(true);
+                }
+                None => {
+                    values.extend(std::iter::repeat_n(0.0, pixels));
+                    present.push(false);
+                }
+            }
+        }
+        let tensor = Tensor::<1>::from_floats(values.as_slice(), &self.device).reshape([
+            1,
+            present.len(),
+            3,
+            size.height as usize,
+            size.width as usize,
+        ]);
+        Ok((tensor, present))
     }
 
     /// The model's output chunk (normalised, unified, deltas where the run learns them)

@@ -5,11 +5,12 @@
 //! Sequence layout and attention blocks (a query sees keys of its own or earlier blocks):
 //!
 //! ```text
-//! [image N][text T] | [start] [tok 1] .. [tok K] | [state] | [action 1 .. action H]
-//!      block 0        block 1  block 2 .. K+1      K+2        K+3
+//! [image N] x C [text T] | [start] [tok 1] .. [tok K] | [state] | [action 1 .. action H]
+//!        block 0            block 1  block 2 .. K+1      K+2        K+3
 //! ```
 //!
-//! Padded text positions are never attended to. Positions (RoPE) are the same whether or
+//! C cameras (the gaze camera's first) each give N image tokens. Padded text positions
+//! and the tokens of a camera a sample lacks are never attended to. Positions (RoPE) are the same whether or
 //! not the intention tokens are present, so CoT off at inference matches intention
 //! dropout in training exactly: the expert's keys simply lack the intention slots.
 
@@ -92,8 +93,10 @@ impl VliaSettings {
 /// Model inputs of a batch (states normalised, text padded).
 #[derive(Clone, Debug)]
 pub struct VliaInputs {
-    /// `[B, 3, H, W]` in [-1, 1].
-    pub images: Tensor<4>,
+    /// `[B, C, 3, H, W]` in [-1, 1]: the gaze camera, then the model's other cameras.
+    pub images: Tensor<5>,
+    /// `B` rows of `C`: whether the sample has each camera (an absent one is masked).
+    pub image_present: Vec<Vec<bool>>,
     /// `[B, T]`.
     pub text: Tensor<2, Int>,
     /// `B` rows of `T`: `true` for real (not padding) text tokens.
@@ -300,6 +303,7 @@ impl Vlia {
     fn prefix(&self, inputs: &VliaInputs) -> (KvCache, Vec<Vec<bool>>) {
         let prefix = self.vlm.encode_prefix(
             inputs.images.clone(),
+            &inputs.image_present,
             inputs.text.clone(),
             &inputs.text_valid,
         );

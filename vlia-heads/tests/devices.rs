@@ -13,7 +13,8 @@ use vlia_heads::vlia::{
 fn inputs(device: &Device) -> (VliaInputs, Tensor<3>) {
     let mut rng = StdRng::seed_from_u64(4);
     let inputs = VliaInputs {
-        images: normal_tensor(&mut rng, [2, 3, 32, 32], device).clamp(-1.0, 1.0),
+        images: normal_tensor(&mut rng, [2, 1, 3, 32, 32], device).clamp(-1.0, 1.0),
+        image_present: vec![vec![true]; 2],
         text: Tensor::<2, Int>::from_ints([[2, 3, 4, 0], [5, 6, 7, 8]], device),
         text_valid: vec![vec![true, true, true, false], vec![true; 4]],
         states: normal_tensor(&mut rng, [2, 48], device),

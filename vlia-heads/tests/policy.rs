@@ -66,6 +66,7 @@ fn sample(human: bool) -> Sample {
     let aloha_dims = ActionMask::first(14).unwrap();
     Sample {
         image: Image::new(size, (0..32 * 32 * 3).map(|i| (i % 251) as u8).collect()).unwrap(),
+        views: Default::default(),
         instruction: "put the red cube on the plate".into(),
         embodiment: if human {
             "human_hands".into()
@@ -143,12 +144,18 @@ fn the_policy_returns_a_gaze_point_and_native_actions() {
         model,
         vlia_settings(&model_config),
         builder,
-        SampleTransform::new(NormMode::ZScore, stats, Default::default()),
+        SampleTransform::new(
+            NormMode::ZScore,
+            stats,
+            Default::default(),
+            ImageSize::new(32, 32).unwrap(),
+        ),
         device,
         3,
     );
     let observation = Observation {
         image: sample(false).image,
+        views: Default::default(),
         instruction: "put the red cube on the plate".into(),
         embodiment: "aloha".into(),
         state: vec![0.0; 14],

@@ -1,5 +1,6 @@
 //! The composed model on the `tiny` preset: the cached CoT inference path equals one
-//! uncached forward pass, masks cut gradients exactly where they should, a loss without
+//! uncached forward pass (with one camera, and with three of which some samples lack
+//! some), masks cut gradients exactly where they should, a loss without
 //! action weight (grounding) skips the expert and nothing else, and the model overfits a
 //! batch.
 
@@ -35,10 +36,19 @@ fn settings() -> VliaSettings {
     }
 }
 
+/// Which of three cameras each sample of the batch has (the gaze camera always).
+const PRESENT: [[bool; 3]; 3] = [[true, true, true], [true, false, true], [true, true, false]];
+
 fn batch(device: &Device, seed: u64) -> (VliaInputs, VliaTargets) {
+    batch_with_cameras(device, seed, 1)
+}
+
+/// The test batch with `cameras` cameras, present as [`PRESENT`] says.
+fn batch_with_cameras(device: &Device, seed: u64, cameras: usize) -> (VliaInputs, VliaTargets) {
     let mut rng = StdRng::seed_from_u64(seed);
     let b = 3;
-    let images = normal_tensor(&mut rng, [b, 3, 32, 32], device).clamp(-1.0, 1.0);
+    let images = normal_tensor(&mut rng, [b, cameras, 3, 32, 32], device).clamp(-1.0, 1.0);
+    let image_present = PRESENT.iter().map(|row| row[..cameras].to_vec()).collect();
     let text = Tensor::<2, Int>::from_ints(
         [[3, 4, 5, 0, 0], [6, 7, 8, 9, 10], [11, 12, 0, 0, 0]],
         device,
@@ -74,6 +84,7 @@ fn batch(device: &Device, seed: u64) -> (VliaInputs, VliaTargets) {
     (
         VliaInputs {
             images,
+            image_present,
             text,
             text_valid,
             states,
@@ -86,9 +97,15 @@ fn batch(device: &Device, seed: u64) -> (VliaInputs, VliaTargets) {
 
 #[test]
 fn cached_inference_equals_an_uncached_full_forward() {
+    for cameras in [1, 3] {
+        cached_equals_uncached(cameras);
+    }
+}
+
+fn cached_equals_uncached(cameras: usize) {
     let device = Device::flex();
     let model: Vlia = config().init(&device).unwrap();
-    let (inputs, _) = batch(&device, 1);
+    let (inputs, _) = batch_with_cameras(&device, 1, cameras);
     let mut rng = StdRng::seed_from_u64(5);
     let noise = normal_tensor(&mut rng, [3, H, 48], &device);
     let out = model.infer(
@@ -101,11 +118,26 @@ fn cached_inference_equals_an_uncached_full_forward() {
     );
     assert!(out.intention.iter().all(|t| t.len() == K));
 
-    // Uncached: one pass over [prefix][start][tok1][tok2] with the block-causal mask.
-    let prefix = model
-        .vlm
-        .prefix_embeddings(inputs.images.clone(), inputs.text.clone());
+    // Uncached: one pass over [camera 1 .. camera C][text][start][tok1][tok2] with the
+    // block-causal mask; absent cameras' and padded text's keys masked.
+    let mut parts: Vec<Tensor<3>> = (0..cameras)
+        .map(|c| {
+            let [b, _, ch, h, w] = inputs.images.dims();
+            let camera = inputs.images.clone().narrow(1, c, 1).reshape([b, ch, h, w]);
+            model.vlm.image_embeddings(camera)
+        })
+        .collect();
+    let patches = parts[0].dims()[1];
+    parts.push(model.vlm.decoder.embed(inputs.text.clone()));
+    let prefix = Tensor::cat(parts, 1);
     let [b, p, w] = prefix.dims();
+    let masked_key = |i: usize, k: usize| {
+        if k < cameras * patches {
+            !PRESENT[i][k / patches]
+        } else {
+            k < p && !inputs_text_valid(i, k - (p - T))
+        }
+    };
     let ids: Vec<i64> = out
         .intention
         .iter()
@@ -127,9 +159,7 @@ fn cached_inference_equals_an_uncached_full_forward() {
         .collect();
     let causal = block_causal_mask(&blocks, 0, total, b, &device).unwrap();
     let pad: Vec<bool> = (0..b)
-        .flat_map(|i| {
-            (0..total).map(move |k| k >= p - T && k < p && !inputs_text_valid(i, k - (p - T)))
-        })
+        .flat_map(|i| (0..total).map(move |k| masked_key(i, k)))
         .collect();
     let pad = Tensor::<1, Bool>::from_bool(TensorData::new(pad, [b * total]), &device)
         .reshape([b, 1, 1, total])
@@ -153,9 +183,7 @@ fn cached_inference_equals_an_uncached_full_forward() {
     let dims = inputs.action_dims.clone().reshape([3, 1, 48]);
     let mut x = noise * dims.clone();
     let context: Vec<bool> = (0..b)
-        .flat_map(|i| {
-            (0..total).map(move |k| k >= p - T && k < p && !inputs_text_valid(i, k - (p - T)))
-        })
+        .flat_map(|i| (0..total).map(move |k| masked_key(i, k)))
         .collect();
     let keys = total + 1 + H;
     let mut m = Vec::new();
@@ -187,7 +215,10 @@ fn cached_inference_equals_an_uncached_full_forward() {
         x = (x + v * 0.2) * dims.clone();
     }
     let diff = (x - out.actions).abs().max().into_scalar::<f32>();
-    assert!(diff < 1e-4, "cached vs uncached actions differ by {diff}");
+    assert!(
+        diff < 1e-4,
+        "{cameras} cameras: cached vs uncached actions differ by {diff}"
+    );
 }
 
 fn inputs_text_valid(row: usize, k: usize) -> bool {

@@ -3,7 +3,6 @@
 //! drive a VLIA model unchanged, plus intention steering: a request's `gaze` pixel
 //! becomes the CoT intention tokens the expert acts on.
 
-pub mod letterbox;
 pub mod numpy_msgpack;
 pub mod request;
 pub mod server;
@@ -21,8 +20,9 @@ use server::ServeInfo;
 /// How `vlia serve` is asked to run a checkpoint.
 #[derive(Clone, Debug)]
 pub struct ServeOptions {
-    /// Key of the head camera under the request's `images`.
-    pub image_key: String,
+    /// Key of the gaze camera under the request's `images` (absent: the model's
+    /// `gaze_camera`). The model's other cameras are read under their own names.
+    pub image_key: Option<String>,
     /// Override the run's chain-of-thought setting.
     pub cot: Option<bool>,
     /// Seed of the flow's noise, the same for every request.
@@ -32,7 +32,7 @@ pub struct ServeOptions {
 impl Default for ServeOptions {
     fn default() -> Self {
         ServeOptions {
-            image_key: "cam_high".into(),
+            image_key: None,
             cot: None,
             seed: 0,
         }
@@ -72,7 +72,11 @@ pub fn serving(
     let size = config.image_size();
     let spec = ServeSpec {
         image_size: ImageSize::new(size, size)?,
-        image_key: options.image_key.clone(),
+        image_key: options
+            .image_key
+            .clone()
+            .unwrap_or_else(|| config.model.gaze_camera.clone()),
+        views: setup.builder.views.clone(),
         embodiments: setup
             .builder
             .embodiments

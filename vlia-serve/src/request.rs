@@ -1,12 +1,13 @@
 //! An openpi-style observation (a msgpack map) read into a VLIA [`Observation`], every
-//! field checked with a message that names it: `images/<key>` (uint8, CHW or HWC),
-//! `state` (the embodiment's native proprioception), `prompt`, optional `embodiment`
-//! and optional `gaze` (a pixel of the request's image to steer with).
+//! field checked with a message that names it: `images/<key>` (uint8, CHW or HWC, any
+//! size: the policy fits them to the model), `state` (the embodiment's native
+//! proprioception), `prompt`, optional `embodiment` and optional `gaze` (a pixel of the
+//! gaze camera's image to steer with).
 
 use rmpv::Value;
+use vlia_core::sample::Views;
 use vlia_core::{GazePoint, Image, ImageSize, Observation};
 
-use super::letterbox::Letterbox;
 use super::numpy_msgpack::{NdArray, as_number, as_text, get, key_name};
 
 /// One embodiment the server accepts.
@@ -20,21 +21,22 @@ pub struct ServedEmbodiment {
 /// What the server accepts.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ServeSpec {
-    /// The model's input size; other sizes are letterboxed to it.
+    /// The model's input size (reported in the metadata; requests may send any size).
     pub image_size: ImageSize,
-    /// The key under `images` of the camera the model sees (the head camera).
+    /// The key under `images` of the gaze camera (the head camera).
     pub image_key: String,
+    /// The model's other cameras, each read from `images/<name>` when the request has
+    /// it and masked out when it does not. Other cameras of a request are not used.
+    pub views: Vec<String>,
     pub embodiments: Vec<ServedEmbodiment>,
     /// Used when a request names none.
     pub default_embodiment: String,
 }
 
-/// A checked request.
+/// A checked request: the observation in the request's own pixels.
 #[derive(Clone, Debug)]
 pub struct Request {
-    /// The model's view: letterboxed image, steering gaze in model pixels.
     pub observation: Observation,
-    pub letterbox: Letterbox,
 }
 
 /// Reads a decoded request frame.
@@ -63,7 +65,29 @@ pub fn parse(value: &Value, spec: &ServeSpec) -> Result<Request, String> {
             )
         })?;
 
-    let (image, letterbox) = read_image(map, spec)?;
+    let images = match get(map, "images") {
+        Some(Value::Map(images)) => images,
+        _ => {
+            return Err(format!(
+                "missing key `images` (a dict of camera images holding `{}`)",
+                spec.image_key
+            ));
+        }
+    };
+    let image = read_image(images, &spec.image_key)?.ok_or_else(|| {
+        let sent: Vec<_> = images.iter().filter_map(|(k, _)| key_name(k)).collect();
+        format!(
+            "missing image `images/{}` (the gaze camera; `vlia serve --image-key` names another); the request has: {}",
+            spec.image_key,
+            sent.join(", ")
+        )
+    })?;
+    let mut views = Views::new();
+    for name in &spec.views {
+        if let Some(view) = read_image(images, name)? {
+            views.insert(name.clone(), view);
+        }
+    }
     let state = read_state(map, served)?;
     let instruction = match get(map, "prompt") {
         Some(v) => as_text(v).ok_or("`prompt` must be a string")?.to_string(),
@@ -71,34 +95,25 @@ pub fn parse(value: &Value, spec: &ServeSpec) -> Result<Request, String> {
     };
     let intention = match get(map, "gaze") {
         None | Some(Value::Nil) => None,
-        Some(v) => Some(read_gaze(v, &letterbox)?),
+        Some(v) => Some(read_gaze(v, image.size())?),
     };
     Ok(Request {
         observation: Observation {
-            image: letterbox.apply(&image),
+            image,
+            views,
             instruction,
             embodiment,
             state,
             intention,
         },
-        letterbox,
     })
 }
 
-fn read_image(map: &[(Value, Value)], spec: &ServeSpec) -> Result<(Image, Letterbox), String> {
-    let key = &spec.image_key;
-    let Some(Value::Map(images)) = get(map, "images") else {
-        return Err(format!(
-            "missing key `images` (a dict of camera images holding `{key}`)"
-        ));
+/// The camera `images/<key>`, if the request has it.
+fn read_image(images: &[(Value, Value)], key: &str) -> Result<Option<Image>, String> {
+    let Some(value) = get(images, key) else {
+        return Ok(None);
     };
-    let value = get(images, key).ok_or_else(|| {
-        let sent: Vec<_> = images.iter().filter_map(|(k, _)| key_name(k)).collect();
-        format!(
-            "missing image `images/{key}` (the head camera; `vlia serve --image-key` names another); the request has: {}",
-            sent.join(", ")
-        )
-    })?;
     let what = format!("`images/{key}`");
     let array = NdArray::from_value(value)
         .map_err(|e| format!("{what}: {e}"))?
@@ -117,21 +132,32 @@ fn read_image(map: &[(Value, Value)], spec: &ServeSpec) -> Result<(Image, Letter
             ));
         }
     };
+    // Checked before any indexing: a shape whose product overflows cannot match the data.
+    let pixels = height
+        .checked_mul(width)
+        .filter(|p| p.checked_mul(3) == Some(bytes.len()))
+        .ok_or_else(|| {
+            format!(
+                "{what} has shape {:?} but holds {} bytes",
+                array.shape,
+                bytes.len()
+            )
+        })?;
     let size = ImageSize::new(
         u32::try_from(width).map_err(|_| format!("{what} is too wide"))?,
         u32::try_from(height).map_err(|_| format!("{what} is too tall"))?,
     )
     .map_err(|e| format!("{what}: {e}"))?;
     let hwc = if chw {
-        let plane = height * width;
-        (0..plane)
-            .flat_map(|i| (0..3).map(move |c| bytes[c * plane + i]))
+        (0..pixels)
+            .flat_map(|i| (0..3).map(move |c| bytes[c * pixels + i]))
             .collect()
     } else {
         bytes.to_vec()
     };
-    let image = Image::new(size, hwc).map_err(|e| format!("{what}: {e}"))?;
-    Ok((image, Letterbox::new(size, spec.image_size)))
+    Image::new(size, hwc)
+        .map(Some)
+        .map_err(|e| format!("{what}: {e}"))
 }
 
 fn read_state(map: &[(Value, Value)], served: &ServedEmbodiment) -> Result<Vec<f32>, String> {
@@ -160,8 +186,8 @@ fn read_state(map: &[(Value, Value)], served: &ServedEmbodiment) -> Result<Vec<f
     Ok(values)
 }
 
-/// A steering pixel in the request's image, moved into the model's.
-fn read_gaze(value: &Value, letterbox: &Letterbox) -> Result<GazePoint, String> {
+/// A steering pixel of the gaze camera's image (of `source` size).
+fn read_gaze(value: &Value, source: ImageSize) -> Result<GazePoint, String> {
     let xy: Vec<f64> = match NdArray::from_value(value).map_err(|e| format!("`gaze`: {e}"))? {
         Some(array) => array
             .to_f32()
@@ -184,7 +210,6 @@ fn read_gaze(value: &Value, letterbox: &Letterbox) -> Result<GazePoint, String> 
             xy.len()
         ));
     };
-    let source = letterbox.source;
     if !(x.is_finite() && y.is_finite())
         || x < 0.0
         || y < 0.0
@@ -196,7 +221,7 @@ fn read_gaze(value: &Value, letterbox: &Letterbox) -> Result<GazePoint, String> 
             source.width, source.height
         ));
     }
-    Ok(letterbox.to_model(GazePoint::new(x as f32, y as f32)))
+    Ok(GazePoint::new(x as f32, y as f32))
 }
 
 #[cfg(test)]
@@ -208,6 +233,7 @@ mod tests {
         ServeSpec {
             image_size: ImageSize::new(size, size).unwrap(),
             image_key: "cam_high".into(),
+            views: Vec::new(),
             embodiments: vec![ServedEmbodiment {
                 name: "aloha".into(),
                 state_dim: 14,
@@ -230,16 +256,15 @@ mod tests {
             .map(|i| (-1.0 + 2.0 * i as f64 / 13.0) as f32)
             .collect();
         assert_eq!(obs.state, expected_state);
-        // 6x4 into 6x6: one black row above and below.
-        assert_eq!(request.letterbox.offset, (0, 1));
-        // CHW value at (c, y, x) was (c*24 + y*6 + x) * 5 % 256; its HWC place is row
-        // y + 1 of the letterboxed image.
+        // A 6x4 CHW camera, kept at its own size (the policy fits it to the model).
+        assert_eq!(obs.image.size(), ImageSize::new(6, 4).unwrap());
+        // CHW value at (c, y, x) was (c*24 + y*6 + x) * 5 % 256.
         let (c, y, x) = (2usize, 3usize, 4usize);
-        let got = obs.image.data()[((y + 1) * 6 + x) * 3 + c];
+        let got = obs.image.data()[(y * 6 + x) * 3 + c];
         assert_eq!(got, ((c * 24 + y * 6 + x) * 5 % 256) as u8);
         let gaze = obs.intention.unwrap();
         assert!(
-            (gaze.x - 2.5).abs() < 1e-6 && (gaze.y - 2.5).abs() < 1e-6,
+            (gaze.x - 2.5).abs() < 1e-6 && (gaze.y - 1.5).abs() < 1e-6,
             "{gaze:?}"
         );
     }

@@ -278,10 +278,7 @@ async fn answer(
     let request = parse(&decode(frame)?, &shared.spec)?;
     let steered = request.observation.intention.is_some();
     let (reply, answer) = oneshot::channel();
-    let Request {
-        observation,
-        letterbox,
-    } = request;
+    let Request { observation } = request;
     let infer_started = Instant::now();
     shared
         .jobs
@@ -304,8 +301,7 @@ async fn answer(
         (
             Value::from("gaze"),
             match answer.output.gaze {
-                Some(point) => {
-                    let p = letterbox.to_source(point);
+                Some(p) => {
                     let tokens: Vec<i32> =
                         answer.intention_tokens.iter().map(|&t| t as i32).collect();
                     Value::Map(vec![
@@ -361,7 +357,12 @@ fn metadata(spec: &ServeSpec, info: &ServeInfo) -> Value {
         ),
         (
             Value::from("image_keys"),
-            Value::Array(vec![Value::from(spec.image_key.as_str())]),
+            Value::Array(
+                std::iter::once(&spec.image_key)
+                    .chain(&spec.views)
+                    .map(|key| Value::from(key.as_str()))
+                    .collect(),
+            ),
         ),
         (
             Value::from("image_size"),

@@ -128,6 +128,7 @@ pub fn observe(sim: &RobotSim, renderer: &mut Renderer) -> Observation {
     );
     Observation {
         image,
+        views: Default::default(),
         instruction: scene.instruction.clone(),
         embodiment: vlia_embodiments::aloha::NAME.into(),
         state: sim.state().to_vec(),

@@ -606,6 +606,7 @@ impl HumanClip {
         let steps = ChunkSteps::new(t + 1, horizon, last);
         Ok(Sample {
             image: Image::placeholder(),
+            views: Default::default(),
             instruction: self.scene.instruction.clone(),
             embodiment: vlia_embodiments::human_hands::NAME.to_string(),
             state: unified[t],

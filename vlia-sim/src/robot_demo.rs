@@ -139,6 +139,7 @@ impl RobotDemo {
             .collect::<Result<Vec<_>>>()?;
         Ok(Sample {
             image: Image::placeholder(),
+            views: Default::default(),
             instruction: self.scene.instruction.clone(),
             embodiment: embodiment.name().to_string(),
             state: embodiment.to_unified(&frame.state)?,

@@ -24,6 +24,8 @@ pub struct TrainingData {
     horizon: usize,
     augment: Option<AugmentConfig>,
     transform: SampleTransform,
+    /// The model's cameras after the gaze camera (`model.cameras`).
+    views: Vec<String>,
     wild: HumanFrames,
     on_task: HumanFrames,
     robot_frames: Vec<(usize, usize)>,
@@ -77,6 +79,7 @@ impl TrainingData {
         Ok(TrainingData {
             sources,
             transform: setup.transform(stats.clone()),
+            views: setup.builder.views.clone(),
             stats,
             horizon: config.model.horizon,
             augment: config.data.augment,
@@ -178,6 +181,8 @@ impl TrainingData {
             if let Some(point) = hint {
                 sample.gaze = GazeLabel::valid(point);
             }
+            // Fitted to the model's size first: augmenting the smaller image is cheaper.
+            self.transform.fit_image(&mut sample);
             if let Some(config) = &self.augment {
                 let augmentation = Augmentation::sample(config, sample.image.size(), rng);
                 let (image, gaze) = augmentation.apply(&sample.image, sample.gaze);
@@ -192,7 +197,7 @@ impl TrainingData {
             self.transform.apply(&mut sample)?;
             samples.push(sample);
         }
-        let mut batch = Batch::collate(&samples)?;
+        let mut batch = Batch::collate_views(&samples, &self.views)?;
         if self.mask_padded_actions {
             batch.mask_padded_actions();
         }

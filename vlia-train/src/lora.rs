@@ -135,7 +135,8 @@ mod tests {
     fn batch(device: &Device) -> (VliaInputs, VliaTargets) {
         let mut rng = StdRng::seed_from_u64(5);
         let inputs = VliaInputs {
-            images: normal_tensor(&mut rng, [2, 3, 32, 32], device).clamp(-1.0, 1.0),
+            images: normal_tensor(&mut rng, [2, 1, 3, 32, 32], device).clamp(-1.0, 1.0),
+            image_present: vec![vec![true]; 2],
             text: Tensor::<2, Int>::ones([2, 4], device),
             text_valid: vec![vec![true, true, true, false]; 2],
             states: normal_tensor(&mut rng, [2, 48], device),

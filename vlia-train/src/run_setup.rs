@@ -13,7 +13,7 @@ use vlia_core::data_sources::{DatasetFormat, DatasetSourceConfig};
 use vlia_core::normalization::DatasetStats;
 use vlia_core::sample_source::{EmptySource, Role, SampleSource, TrainingSources};
 use vlia_core::sample_transform::{DeltaMasks, SampleTransform, apply_deltas};
-use vlia_core::{ActionMask, Embodiment, Registry};
+use vlia_core::{ActionMask, Embodiment, ImageSize, Registry};
 use vlia_data::gazevla_hdf5::GazeVlaClipSource;
 use vlia_data::lerobot::LeRobotSource;
 use vlia_heads::config::IntentionEmbedding;
@@ -180,13 +180,6 @@ impl RunSetup {
                 )));
             }
         }
-        if self.config.image_size() != world.image_size {
-            return Err(RunError::Invalid(format!(
-                "GazeWorld renders {0}x{0} images (world.image_size) and the model takes {1}x{1} (model.image_size): make them equal",
-                world.image_size,
-                self.config.image_size()
-            )));
-        }
         let total = world.human_on_task_clips + world.human_wild_clips + world.robot_demos;
         let bar = progress.bar(
             total as u64,
@@ -246,7 +239,8 @@ impl RunSetup {
         Ok(sources)
     }
 
-    /// A `[data.sources]` dataset in its embodiment's layout, at the model's image size.
+    /// A `[data.sources]` dataset in its embodiment's layout, at its own image size (the
+    /// sample transform fits images to the model's).
     fn open_dataset(
         &self,
         role: Role,
@@ -264,8 +258,22 @@ impl RunSetup {
                     dataset.embodiment
                 ))
             })?;
+        let views = self.builder.views.clone();
+        if let Some(name) = dataset.cameras.keys().find(|name| !views.contains(name)) {
+            let gaze = &self.config.model.gaze_camera;
+            return Err(RunError::Invalid(if name == gaze {
+                format!(
+                    "{key}.cameras.{name}: `{name}` is the gaze camera, read from {key}.image_key; take it out of the map"
+                )
+            } else {
+                format!(
+                    "{key}.cameras.{name}: the model takes no camera `{name}` (model.cameras = {:?}): add it there or take it out of the map",
+                    self.config.model.cameras
+                )
+            }));
+        }
         let failed = |e: vlia_data::DataError| RunError::Invalid(format!("{key}: {e}"));
-        let (source, size): (Box<dyn SampleSource>, _) = match dataset.format {
+        let source: Box<dyn SampleSource> = match dataset.format {
             DatasetFormat::Lerobot => {
                 let source = LeRobotSource::open(dataset, embodiment).map_err(failed)?;
                 if dataset.gaze_key.is_some() {
@@ -274,8 +282,7 @@ impl RunSetup {
                         source.invalid_gaze_frames
                     ));
                 }
-                let size = source.image_size();
-                (Box::new(source), size)
+                Box::new(source)
             }
             DatasetFormat::GazevlaHdf5 => {
                 if dataset.embodiment != HUMAN {
@@ -284,20 +291,17 @@ impl RunSetup {
                         dataset.embodiment
                     )));
                 }
+                if !dataset.cameras.is_empty() {
+                    return Err(RunError::Invalid(format!(
+                        "{key}.cameras: GazeVLA HDF5 clips have one camera (the gaze camera); take the map out"
+                    )));
+                }
                 let data = &self.config.data;
                 let source = GazeVlaClipSource::open(dataset, data.fps, &data.gaze_filter)
                     .map_err(failed)?;
-                let size = source.image_size();
-                (Box::new(source), size)
+                Box::new(source)
             }
         };
-        let side = self.config.image_size();
-        if size.width != side || size.height != side {
-            return Err(RunError::Invalid(format!(
-                "{key}: the dataset's images are {}x{}, the model's {side}x{side} (model.image_size, else world.image_size): resize the dataset or set model.image_size",
-                size.width, size.height
-            )));
-        }
         progress.say(&format!(
             "{key}: {}, {} frames",
             source.describe(),
@@ -324,7 +328,16 @@ impl RunSetup {
 
     /// The run's sample transform with `stats`.
     pub fn transform(&self, stats: DatasetStats) -> SampleTransform {
-        SampleTransform::new(self.config.data.normalization, stats, self.delta_masks())
+        let side = self.config.image_size();
+        SampleTransform::new(
+            self.config.data.normalization,
+            stats,
+            self.delta_masks(),
+            ImageSize {
+                width: side,
+                height: side,
+            },
+        )
     }
 
     /// Each embodiment's delta-action dimensions (all empty when `data.delta_actions` is

@@ -134,13 +134,15 @@ pub fn eval_weights(use_ema: bool, model: Vlia, ema: Option<Vlia>) -> Vlia {
 /// normalisation, action representation and camera. Everything else (training, [eval],
 /// the closed loop's pacing, `model.cot`, `model.euler_steps`, the loss weights) may
 /// differ between training and use.
-const MEANING_KEYS: [&str; 12] = [
+const MEANING_KEYS: [&str; 14] = [
     "model.preset",
     "model.size",
     "model.horizon",
     "model.intention_head",
     "model.intention_decode",
     "model.image_size",
+    "model.cameras",
+    "model.gaze_camera",
     "embodiments",
     "data.normalization",
     "data.delta_actions",

@@ -26,16 +26,20 @@ pub fn run(
             )
         })
         .collect();
-    let image = (spec.image_size, spec.image_key.clone());
+    let cameras = std::iter::once(&spec.image_key)
+        .chain(&spec.views)
+        .map(|key| format!("`images/{key}`"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let size = spec.image_size;
     let running = server::start(policy, spec, info, addr).map_err(|e| e.to_string())?;
     eprintln!(
-        "serving {} on ws://{} (GET /healthz answers OK): {}; head camera `images/{}` at {}x{}",
+        "serving {} on ws://{} (GET /healthz answers OK): {}; cameras {cameras} (gaze camera first), any size, fitted to {}x{}",
         checkpoint.display(),
         running.addr,
         embodiments.join(", "),
-        image.1,
-        image.0.width,
-        image.0.height
+        size.width,
+        size.height
     );
     running.wait();
     Ok(())

@@ -160,6 +160,7 @@ impl SampleSource for GazeVlaClipSource {
         let steps = ChunkSteps::new(frame + 1, horizon, last);
         Ok(Sample {
             image: Image::placeholder(),
+            views: Default::default(),
             instruction: clip.instruction.clone(),
             embodiment: self.embodiment.clone(),
             state: clip.unified[frame],

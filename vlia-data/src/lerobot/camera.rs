@@ -80,6 +80,11 @@ impl Camera {
         })
     }
 
+    /// The feature's name.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+
     /// The frame size the feature declares.
     pub fn size(&self) -> ImageSize {
         self.size

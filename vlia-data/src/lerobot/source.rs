@@ -36,6 +36,8 @@ pub struct LeRobotSource {
     fps: u32,
     image_size: ImageSize,
     camera: Camera,
+    /// The other cameras, by the model's camera name.
+    views: Vec<(String, Camera)>,
     state: Vec<UnifiedVector>,
     action: Vec<UnifiedVector>,
     task_of_row: Vec<usize>,
@@ -83,6 +85,11 @@ impl LeRobotSource {
 
         let camera = Camera::open(&dataset, &config.image_key)?;
         let image_size = camera.size();
+        let views = config
+            .cameras
+            .iter()
+            .map(|(name, key)| Ok((name.clone(), Camera::open(&dataset, key)?)))
+            .collect::<Result<Vec<_>>>()?;
 
         let mut source = LeRobotSource {
             task_of_row: dataset
@@ -95,6 +102,7 @@ impl LeRobotSource {
             embodiment: embodiment.clone(),
             image_size,
             camera,
+            views,
             state: Vec::new(),
             action: Vec::new(),
             tasks: dataset.tasks.clone(),
@@ -178,9 +186,17 @@ impl LeRobotSource {
         self.fps
     }
 
-    /// The size of its camera images.
+    /// The size of its gaze camera's images.
     pub fn image_size(&self) -> ImageSize {
         self.image_size
+    }
+
+    /// The other cameras it reads: model camera name, feature, image size.
+    pub fn views(&self) -> Vec<(String, String, ImageSize)> {
+        self.views
+            .iter()
+            .map(|(name, camera)| (name.clone(), camera.key().to_string(), camera.size()))
+            .collect()
     }
 
     /// Whether the source carries gaze labels.
@@ -241,6 +257,11 @@ impl SampleSource for LeRobotSource {
     ) -> vlia_core::Result<Sample> {
         let mut sample = self.sample_without_image(episode, frame, horizon)?;
         sample.image = self.camera.frame(episode, frame)?;
+        for (name, camera) in &mut self.views {
+            sample
+                .views
+                .insert(name.clone(), camera.frame(episode, frame)?);
+        }
         Ok(sample)
     }
 
@@ -259,6 +280,7 @@ impl SampleSource for LeRobotSource {
         };
         Ok(Sample {
             image: Image::placeholder(),
+            views: Default::default(),
             instruction: self.tasks[self.task_of_row[row]].clone(),
             embodiment: self.embodiment.name().to_string(),
             state: self.state[row],

@@ -1,12 +1,14 @@
 //! Resize with padding, as openpi's `image_tools.resize_with_pad` does: scale the image
 //! to fit the model's input without distortion (bilinear), centre it, pad with black.
-//! The same mapping carries pixels between the request's image and the model's, so
-//! predicted gaze is answered, and steering gaze is read, in the request's pixels.
+//! The same mapping carries pixels between a camera's image and the model's input, so
+//! gaze labels are learnt, and predicted gaze is reported, in the camera's pixels.
 
-use image::imageops::FilterType;
-use vlia_core::{GazePoint, Image, ImageSize};
+use ::image::imageops::FilterType;
 
-/// Where a request image of one size lands in the model's input.
+use crate::gaze::{GazeLabel, GazePoint, ImageSize};
+use crate::image::Image;
+
+/// Where an image of one size lands in the model's input.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Letterbox {
     pub source: ImageSize,
@@ -44,13 +46,23 @@ impl Letterbox {
         if self.source == self.target {
             return image.clone();
         }
-        let rgb =
-            image::RgbImage::from_raw(self.source.width, self.source.height, image.data().to_vec())
-                .expect("an Image holds width * height * 3 bytes");
+        assert_eq!(
+            image.size(),
+            self.source,
+            "letterbox applied to another size"
+        );
+        let rgb = ::image::RgbImage::from_raw(
+            self.source.width,
+            self.source.height,
+            image.data().to_vec(),
+        )
+        .expect("an Image holds width * height * 3 bytes");
+        // The image crate's triangle filter widens with the scale factor on downscaling,
+        // as PIL's bilinear does: the two agree to a grey level (fixture test below).
         let scaled =
-            image::imageops::resize(&rgb, self.scaled.0, self.scaled.1, FilterType::Triangle);
-        let mut out = image::RgbImage::new(self.target.width, self.target.height);
-        image::imageops::replace(
+            ::image::imageops::resize(&rgb, self.scaled.0, self.scaled.1, FilterType::Triangle);
+        let mut out = ::image::RgbImage::new(self.target.width, self.target.height);
+        ::image::imageops::replace(
             &mut out,
             &scaled,
             i64::from(self.offset.0),
@@ -66,7 +78,7 @@ impl Letterbox {
         )
     }
 
-    /// A pixel of the request's image in the model's input.
+    /// A pixel of the source image in the model's input.
     pub fn to_model(&self, p: GazePoint) -> GazePoint {
         let (sx, sy) = self.scale();
         GazePoint::new(
@@ -75,7 +87,7 @@ impl Letterbox {
         )
     }
 
-    /// A pixel of the model's input in the request's image (points on the padding land
+    /// A pixel of the model's input in the source image (points on the padding land
     /// outside it).
     pub fn to_source(&self, p: GazePoint) -> GazePoint {
         let (sx, sy) = self.scale();
@@ -83,6 +95,15 @@ impl Letterbox {
             (p.x - self.offset.0 as f32) / sx,
             (p.y - self.offset.1 as f32) / sy,
         )
+    }
+
+    /// A gaze label of the source image as a label of the model's input.
+    pub fn label_to_model(&self, label: GazeLabel) -> GazeLabel {
+        if label.valid {
+            GazeLabel::valid(self.to_model(label.point))
+        } else {
+            label
+        }
     }
 }
 

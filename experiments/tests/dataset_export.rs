@@ -171,24 +171,13 @@ fn an_exported_world_reads_back_frame_for_frame() {
     );
 }
 
-/// The virtual environment with PyPI's `lerobot` (its own: lerobot pins its own
-/// huggingface-hub and torch). `.ci/run` makes it; made here when missing (~8 GB, minutes).
-fn lerobot_python() -> PathBuf {
-    common::venv_python(
-        "VLIA_LEROBOT_VENV",
-        "lerobot",
-        "import lerobot.datasets.lerobot_dataset",
-        &["lerobot==0.4.4"],
-    )
-}
-
 /// lerobot's `LeRobotDataset(repo_id, root=DIR)` loads each exported dataset offline and
 /// gives back the values VLIA wrote: state, action, gaze, task, image, padding flags.
 #[test]
 fn the_lerobot_package_loads_the_export() {
     let dir = common::fresh_dir("export-lerobot");
     let (_, out, _) = export(&dir);
-    let python = lerobot_python();
+    let python = common::lerobot_python();
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/lerobot_load_check.py");
     let hands = vlia_embodiments::human_hands::NAME;
     for (folder, embodiment, gaze) in [

@@ -5,11 +5,10 @@
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 
 mod common;
 use std::sync::OnceLock;
-use std::time::{Duration, Instant};
 
 use rmpv::Value;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
@@ -357,64 +356,14 @@ fn healthz_answers_ok_over_plain_http() {
     assert!(response.ends_with("\r\n\r\nOK\n"), "{response}");
 }
 
-/// The venv with PyPI's openpi-client, made on first use (outside the repo).
-fn openpi_client_python() -> PathBuf {
-    // openpi-client 0.1.2 imports typing_extensions without declaring it.
-    common::venv_python(
-        "VLIA_OPENPI_CLIENT_VENV",
-        "openpi-client",
-        "import openpi_client.websocket_client_policy",
-        &["openpi-client==0.1.2", "typing_extensions"],
-    )
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-struct Served(Child);
-
-impl Drop for Served {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 #[test]
 fn the_real_openpi_client_drives_vlia_serve() {
-    let python = openpi_client_python();
-    let port = free_port();
-    let served = Served(
-        Command::new(env!("CARGO_BIN_EXE_vlia"))
-            .args([
-                "serve",
-                "--checkpoint",
-                checkpoint().to_str().unwrap(),
-                "--port",
-                &port.to_string(),
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(
-            Instant::now() < deadline,
-            "vlia serve did not listen within 60 s"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let python = common::openpi_client_python();
+    let served = common::serve(checkpoint());
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/openpi_client_check.py");
     let out = Command::new(python)
         .arg(script)
-        .arg(port.to_string())
+        .arg(served.port.to_string())
         .output()
         .unwrap();
     let text = format!(

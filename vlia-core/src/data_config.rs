@@ -1,6 +1,8 @@
 //! `[data]`: how samples are processed (normalisation, deltas, augmentation, gaze
 //! filtering) and mixed, and the datasets on disk each role reads.
 
+use std::path::PathBuf;
+
 use serde::{Deserialize, Serialize};
 
 use crate::augment::AugmentConfig;
@@ -14,6 +16,13 @@ use crate::normalization::NormMode;
 #[serde(default, deny_unknown_fields)]
 pub struct DataConfig {
     pub normalization: NormMode,
+    /// Where the normalisation statistics come from: `"recompute"` (from this run's
+    /// data, every 4th frame), `"from_checkpoint"` (the `train.init_from` checkpoint's,
+    /// to fine-tune in the base model's units), or the path of a LeRobot
+    /// `meta/stats.json`, whose `state_key` and `action_key` statistics replace those of
+    /// the robot dataset's embodiment (the others are recomputed). Every checkpoint
+    /// stores the statistics it was trained with.
+    pub norm_stats: NormStatsChoice,
     /// Share of human samples in post-training batches (0.5 is the paper's 1:1).
     pub human_fraction: f64,
     /// Video frame rate that gaze streams are resampled to.
@@ -45,6 +54,7 @@ impl Default for DataConfig {
     fn default() -> Self {
         DataConfig {
             normalization: NormMode::default(),
+            norm_stats: NormStatsChoice::default(),
             human_fraction: 0.5,
             fps: crate::gaze_resample::DEFAULT_FPS,
             gaze_filter: GazeFilterConfig::default(),
@@ -54,6 +64,47 @@ impl Default for DataConfig {
             posttrain_wild_share: 0.0,
             sources: DataSourcesConfig::default(),
         }
+    }
+}
+
+/// `data.norm_stats`.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(from = "String", into = "String")]
+pub enum NormStatsChoice {
+    #[default]
+    Recompute,
+    FromCheckpoint,
+    /// A LeRobot `meta/stats.json`.
+    File(PathBuf),
+}
+
+impl From<String> for NormStatsChoice {
+    fn from(text: String) -> Self {
+        match text.as_str() {
+            "recompute" => NormStatsChoice::Recompute,
+            "from_checkpoint" => NormStatsChoice::FromCheckpoint,
+            _ => NormStatsChoice::File(PathBuf::from(text)),
+        }
+    }
+}
+
+impl From<NormStatsChoice> for String {
+    fn from(choice: NormStatsChoice) -> Self {
+        match choice {
+            NormStatsChoice::Recompute => "recompute".into(),
+            NormStatsChoice::FromCheckpoint => "from_checkpoint".into(),
+            NormStatsChoice::File(path) => path.display().to_string(),
+        }
+    }
+}
+
+impl schemars::JsonSchema for NormStatsChoice {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "NormStatsChoice".into()
+    }
+
+    fn json_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        String::json_schema(generator)
     }
 }
 

@@ -127,6 +127,7 @@ impl SampleTransform {
 mod tests {
     use super::*;
     use crate::action_layout::{HandMask, UNIFIED_DIM};
+    use crate::gaze::GazePoint;
     use crate::gaze::{GazeLabel, ImageSize};
     use crate::image::Image;
     use crate::normalization::{EmbodimentStats, NormStats};
@@ -185,5 +186,47 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A wide frame is fitted to the model's square input, its gaze label with it, its
+    /// other cameras too; a point predicted in the model's pixels maps back.
+    #[test]
+    fn images_and_gaze_are_fitted_to_the_model_and_back() {
+        let transform = SampleTransform::new(
+            NormMode::ZScore,
+            DatasetStats::default(),
+            DeltaMasks::new(),
+            ImageSize::new(32, 32).unwrap(),
+        );
+        let wide = ImageSize::new(64, 48).unwrap();
+        let mut sample = Sample {
+            image: Image::new(wide, vec![200; 64 * 48 * 3]).unwrap(),
+            views: [(
+                "wrist".to_string(),
+                Image::black(ImageSize::new(20, 40).unwrap()),
+            )]
+            .into(),
+            instruction: String::new(),
+            embodiment: "arm".into(),
+            state: [0.0; UNIFIED_DIM],
+            actions: vec![[0.0; UNIFIED_DIM]],
+            action_mask: ActionMask::ALL,
+            hand_masks: vec![HandMask::BOTH],
+            action_is_pad: vec![false],
+            gaze: GazeLabel::valid(GazePoint::new(32.0, 24.0)),
+        };
+        transform.fit_image(&mut sample);
+        assert_eq!(sample.image.size(), transform.image_size);
+        assert_eq!(sample.views["wrist"].size(), transform.image_size);
+        // 64x48 scales by 0.5 to 32x24, with 4 rows of padding above: the centre stays.
+        let g = sample.gaze.point;
+        assert!(
+            (g.x - 16.0).abs() < 1e-5 && (g.y - 16.0).abs() < 1e-5,
+            "{g:?}"
+        );
+        assert_eq!(sample.image.data()[(2 * 32 + 5) * 3], 0, "padding is black");
+        assert_eq!(sample.image.data()[(16 * 32 + 5) * 3], 200);
+        let back = transform.gaze_to_source(wide, GazePoint::new(8.0, 4.0));
+        assert!(back.distance(GazePoint::new(16.0, 0.0)) < 1e-4, "{back:?}");
     }
 }

@@ -221,6 +221,48 @@ fn cached_equals_uncached(cameras: usize) {
     );
 }
 
+/// An absent camera is masked, not read: whatever its slot holds, the answer is the same.
+#[test]
+fn an_absent_cameras_pixels_change_nothing() {
+    let device = Device::flex();
+    let model: Vlia = config().init(&device).unwrap();
+    let (inputs, _) = batch_with_cameras(&device, 6, 3);
+    let answer = |images: Tensor<5>| {
+        let mut rng = StdRng::seed_from_u64(5);
+        let noise = normal_tensor(&mut rng, [3, H, 48], &device);
+        let inputs = VliaInputs {
+            images,
+            ..inputs.clone()
+        };
+        let out = model.infer(
+            &inputs,
+            &settings(),
+            true,
+            noise,
+            &IntentionChoice::Greedy,
+            &mut rng,
+        );
+        (
+            out.intention,
+            out.actions.into_data().to_vec::<f32>().unwrap(),
+        )
+    };
+    // Sample 1 lacks camera 1: fill its slot with other pixels.
+    let other = normal_tensor(&mut StdRng::seed_from_u64(9), [1, 1, 3, 32, 32], &device);
+    let changed = inputs
+        .images
+        .clone()
+        .slice_assign([1..2, 1..2, 0..3, 0..32, 0..32], other);
+    assert_eq!(answer(inputs.images.clone()), answer(changed.clone()));
+    // A present camera's pixels do matter (sample 0 has camera 1).
+    let other = normal_tensor(&mut StdRng::seed_from_u64(9), [1, 1, 3, 32, 32], &device);
+    let present = inputs
+        .images
+        .clone()
+        .slice_assign([0..1, 1..2, 0..3, 0..32, 0..32], other);
+    assert_ne!(answer(inputs.images.clone()).1, answer(present).1);
+}
+
 fn inputs_text_valid(row: usize, k: usize) -> bool {
     [
         [true, true, true, false, false],

@@ -10,7 +10,7 @@ use vlia_core::Registry;
 use vlia_core::config::{
     ConfigChecker, ConfigProblem, EmbodimentSpec, Validate, check_embodiments,
 };
-use vlia_core::data_config::DataConfig;
+use vlia_core::data_config::{DataConfig, NormStatsChoice};
 use vlia_heads::config::{IntentionEmbedding, IntentionHeadConfig, ModelConfig};
 use vlia_sim::config::WorldConfig;
 
@@ -294,9 +294,34 @@ impl Validate for ExperimentConfig {
         self.world
             .check(self.model.horizon, self.eval.scene_seeds(), &mut problems);
         self.check_sources(&mut problems);
-        let mut c = ConfigChecker {
+        let c = ConfigChecker {
             prefix: "model",
             problems: &mut problems,
+        };
+        let mut d = ConfigChecker {
+            prefix: "data",
+            problems: c.problems,
+        };
+        match &self.data.norm_stats {
+            NormStatsChoice::FromCheckpoint => d.check(self.train.init_from.is_some(), "norm_stats", || {
+                "\"from_checkpoint\" keeps the statistics of the train.init_from checkpoint: set train.init_from, or use \"recompute\"".into()
+            }),
+            NormStatsChoice::File(path) => {
+                d.check(!path.as_os_str().is_empty(), "norm_stats", || {
+                    "must be \"recompute\", \"from_checkpoint\" or the path of a LeRobot meta/stats.json".into()
+                });
+                d.check(self.data.sources.robot.is_some(), "norm_stats", || {
+                    format!(
+                        "a stats.json ({}) gives the robot dataset's statistics: set [data.sources.robot], or use \"recompute\"",
+                        path.display()
+                    )
+                });
+            }
+            NormStatsChoice::Recompute => {}
+        }
+        let mut c = ConfigChecker {
+            prefix: "model",
+            problems: d.problems,
         };
         c.check(
             self.model.intention_embedding != IntentionEmbedding::VocabularyTail

@@ -9,6 +9,7 @@ use crate::config::ExperimentConfig;
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
 use vlia_backbones::tokenizer::{PaliGemmaTokenizer, TextTokenizer, WordTokenizer};
+use vlia_core::data_config::NormStatsChoice;
 use vlia_core::data_sources::{DatasetFormat, DatasetSourceConfig};
 use vlia_core::normalization::DatasetStats;
 use vlia_core::sample_source::{EmptySource, Role, SampleSource, TrainingSources};
@@ -310,9 +311,82 @@ impl RunSetup {
         Ok(source)
     }
 
+    /// The run's normalisation statistics as `data.norm_stats` chooses: recomputed from
+    /// `sources`, the `train.init_from` checkpoint's, or the robot embodiment's from a
+    /// LeRobot `meta/stats.json` with the others recomputed.
+    pub fn norm_stats(&self, sources: &mut TrainingSources) -> Result<DatasetStats> {
+        let data = &self.config.data;
+        match &data.norm_stats {
+            NormStatsChoice::Recompute => self.recomputed_stats(sources),
+            NormStatsChoice::FromCheckpoint => {
+                let path = self.config.train.init_from.as_ref().ok_or_else(|| {
+                    RunError::Invalid(
+                        "data.norm_stats = \"from_checkpoint\" needs train.init_from".into(),
+                    )
+                })?;
+                let meta = crate::checkpoint::read_meta(path)?;
+                if meta.config.data.delta_actions != data.delta_actions {
+                    return Err(RunError::Invalid(format!(
+                        "data.norm_stats = \"from_checkpoint\": {} was trained with data.delta_actions = {}, this run has {}; its action statistics would be of other quantities",
+                        path.display(),
+                        meta.config.data.delta_actions,
+                        data.delta_actions
+                    )));
+                }
+                if let Some(missing) = self
+                    .builder
+                    .embodiments
+                    .iter()
+                    .find(|e| !meta.stats.embodiments.contains_key(e.name()))
+                {
+                    return Err(RunError::Invalid(format!(
+                        "data.norm_stats = \"from_checkpoint\": {} has statistics of [{}], not of `{}`: use \"recompute\", or train that embodiment in the base run",
+                        path.display(),
+                        meta.stats
+                            .embodiments
+                            .keys()
+                            .cloned()
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        missing.name()
+                    )));
+                }
+                Ok(meta.stats)
+            }
+            NormStatsChoice::File(path) => {
+                let dataset = data.sources.robot.as_ref().ok_or_else(|| {
+                    RunError::Invalid(
+                        "data.norm_stats names a stats.json: set [data.sources.robot]".into(),
+                    )
+                })?;
+                let robot = self.robot.as_ref();
+                if data.delta_actions && robot.delta_mask() != ActionMask::NONE {
+                    return Err(RunError::Invalid(format!(
+                        "data.norm_stats = \"{}\": a LeRobot stats.json describes absolute actions, but `{}` learns deltas on some dimensions (data.delta_actions = true): set data.delta_actions = false, or use \"recompute\"",
+                        path.display(),
+                        robot.name()
+                    )));
+                }
+                let from_file = vlia_data::lerobot::stats::embodiment_stats(
+                    path,
+                    &dataset.state_key,
+                    &dataset.action_key,
+                    robot,
+                    data.normalization,
+                )
+                .map_err(|e| RunError::Invalid(format!("data.norm_stats: {e}")))?;
+                let mut stats = self.recomputed_stats(sources)?;
+                stats
+                    .embodiments
+                    .insert(robot.name().to_string(), from_file);
+                Ok(stats)
+            }
+        }
+    }
+
     /// Normalisation statistics of every source the run trains on (every 4th frame), of
     /// the actions as training sees them (deltas when `data.delta_actions`).
-    pub fn norm_stats(&self, sources: &mut TrainingSources) -> Result<DatasetStats> {
+    pub fn recomputed_stats(&self, sources: &mut TrainingSources) -> Result<DatasetStats> {
         let masks = self.delta_masks();
         Ok(DatasetStats::of_sources(
             &mut [

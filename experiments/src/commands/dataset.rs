@@ -187,8 +187,9 @@ pub fn info(
     println!("  episodes  {}", dataset.episodes.len());
     println!("  frames    {}", dataset.frames());
     println!("  features");
+    let width = info.features.keys().map(String::len).max().unwrap_or(0);
     for (key, f) in &info.features {
-        println!("    {key:<28} {:<8} {:?}", f.dtype, f.shape);
+        println!("    {key:<width$}  {:<8} {:?}", f.dtype, f.shape);
     }
     println!("  tasks     {}", dataset.tasks.len());
     for (i, t) in dataset.tasks.iter().enumerate().take(10) {
@@ -196,6 +197,32 @@ pub fn info(
     }
     if dataset.tasks.len() > 10 {
         println!("    ... and {} more", dataset.tasks.len() - 10);
+    }
+    let stats = path.join("meta/stats.json");
+    if stats.is_file() {
+        let lines = vlia_data::lerobot::stats::describe(&stats).map_err(|e| e.to_string())?;
+        println!(
+            "  stats     meta/stats.json (data.norm_stats = \"{}\" uses it)",
+            stats.display()
+        );
+        for line in lines {
+            // LeRobot's bookkeeping columns have statistics too; they are not normalised.
+            let bookkeeping = [
+                "episode_index",
+                "frame_index",
+                "index",
+                "task_index",
+                "timestamp",
+            ];
+            if !bookkeeping
+                .iter()
+                .any(|k| line.starts_with(&format!("{k}:")))
+            {
+                println!("    {line}");
+            }
+        }
+    } else {
+        println!("  stats     no meta/stats.json (training recomputes the statistics)");
     }
     let gaze_key = gaze_key.map(str::to_string).or_else(|| {
         info.features

@@ -1,7 +1,9 @@
 //! Shared by the binary's integration tests: scratch folders, training, Python venvs.
 
+use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 /// An empty folder of this test process under the system's temporary folder, removed
 /// when the test ends well (kept after a failure, to look at).
@@ -95,4 +97,69 @@ pub fn venv_python(env_var: &str, name: &str, import_check: &str, packages: &[&s
         python.display()
     );
     python
+}
+
+/// The venv with PyPI's openpi-client, made on first use (outside the repo).
+#[allow(dead_code)]
+pub fn openpi_client_python() -> PathBuf {
+    // openpi-client 0.1.2 imports typing_extensions without declaring it.
+    venv_python(
+        "VLIA_OPENPI_CLIENT_VENV",
+        "openpi-client",
+        "import openpi_client.websocket_client_policy",
+        &["openpi-client==0.1.2", "typing_extensions"],
+    )
+}
+
+/// The venv with PyPI's lerobot, its own (lerobot pins its own huggingface-hub and
+/// torch): `.ci/run` makes it; made here when missing (~8 GB, minutes).
+#[allow(dead_code)]
+pub fn lerobot_python() -> PathBuf {
+    venv_python(
+        "VLIA_LEROBOT_VENV",
+        "lerobot",
+        "import lerobot.datasets.lerobot_dataset",
+        &["lerobot==0.4.4"],
+    )
+}
+
+/// A `vlia serve` process, killed when dropped.
+#[allow(dead_code)]
+pub struct Served {
+    child: Child,
+    pub port: u16,
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// `vlia serve --checkpoint <checkpoint>` on a free port, once it listens.
+#[allow(dead_code)]
+pub fn serve(checkpoint: &Path) -> Served {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let child = Command::new(env!("CARGO_BIN_EXE_vlia"))
+        .args(["serve", "--checkpoint", checkpoint.to_str().unwrap()])
+        .args(["--port", &port.to_string()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let served = Served { child, port };
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            Instant::now() < deadline,
+            "vlia serve did not listen within 60 s"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    served
 }

@@ -1,8 +1,16 @@
 //! `meta/stats.json` as LeRobot v3.0 writes it: per feature `min, max, mean, std, count`
 //! and the quantiles `q01, q10, q50, q90, q99`, each a list over the feature's values;
-//! cameras per colour channel in [0, 1], shaped `(3, 1, 1)`.
+//! cameras per colour channel in [0, 1], shaped `(3, 1, 1)`. LeRobot v2.1 writes `min,
+//! max, mean, std, count`. Read back ([`embodiment_stats`]), a dataset's state and action
+//! statistics become normalisation statistics in an embodiment's unified layout.
+
+use std::path::Path;
 
 use serde_json::{Value, json};
+use vlia_core::normalization::{EmbodimentStats, NormMode, NormStats};
+use vlia_core::{Embodiment, UNIFIED_DIM};
+
+use crate::error::{DataError, Result};
 
 /// LeRobot's quantiles and their keys.
 const QUANTILES: [(f64, &str); 5] = [
@@ -133,6 +141,180 @@ impl ImageStats {
         }
         Some(out)
     }
+}
+
+/// The statistics of features `state_key` and `action_key` in `path` (a LeRobot
+/// `meta/stats.json`), placed in `embodiment`'s unified layout. Errors name the file and
+/// key: a missing feature or statistic (`q01`/`q99` are needed by `mode = "quantile"`),
+/// a length other than the embodiment's, a non-finite value, or an embodiment whose
+/// unified layout is not a placement of its native values (a layout that converts
+/// values, whose statistics do not carry over).
+pub fn embodiment_stats(
+    path: &Path,
+    state_key: &str,
+    action_key: &str,
+    embodiment: &dyn Embodiment,
+    mode: NormMode,
+) -> Result<EmbodimentStats> {
+    let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let json: Value = serde_json::from_str(&text).map_err(|source| DataError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let places = placement(embodiment).map_err(|why| DataError::invalid(path, "stats", why))?;
+    let feature = |key: &str, width: usize| -> Result<NormStats> {
+        let entry = json.get(key).ok_or_else(|| {
+            let known: Vec<&str> = json
+                .as_object()
+                .map(|o| o.keys().map(String::as_str).collect())
+                .unwrap_or_default();
+            DataError::invalid(
+                path,
+                key,
+                format!(
+                    "no statistics of `{key}` (the file has: {})",
+                    known.join(", ")
+                ),
+            )
+        })?;
+        let values = |stat: &str, needed: bool| -> Result<Option<Vec<f32>>> {
+            let Some(list) = entry.get(stat) else {
+                return if needed {
+                    Err(DataError::invalid(
+                        path,
+                        format!("{key}.{stat}"),
+                        if stat.starts_with('q') {
+                            "missing; quantile normalisation needs q01 and q99 (LeRobot v3.0 writes them; v2.1 does not): recompute the statistics or use data.normalization = \"z_score\"".to_string()
+                        } else {
+                            "missing".to_string()
+                        },
+                    ))
+                } else {
+                    Ok(None)
+                };
+            };
+            let parsed: Option<Vec<f32>> = list.as_array().and_then(|items| {
+                items
+                    .iter()
+                    .map(|v| v.as_f64().map(|x| x as f32).filter(|x| x.is_finite()))
+                    .collect()
+            });
+            match parsed {
+                Some(v) if v.len() == width => Ok(Some(v)),
+                Some(v) => Err(DataError::invalid(
+                    path,
+                    format!("{key}.{stat}"),
+                    format!(
+                        "{} values, but embodiment `{}` has {width}",
+                        v.len(),
+                        embodiment.name()
+                    ),
+                )),
+                None => Err(DataError::invalid(
+                    path,
+                    format!("{key}.{stat}"),
+                    "must be a list of finite numbers",
+                )),
+            }
+        };
+        let quantile = mode == NormMode::Quantile;
+        let mean = values("mean", true)?.expect("required");
+        let std = values("std", true)?.expect("required");
+        let q01 = values("q01", quantile)?;
+        let q99 = values("q99", quantile)?;
+        let count = entry
+            .get("count")
+            .and_then(|c| c.as_array()?.first()?.as_u64())
+            .unwrap_or(0);
+        let mut stats = NormStats::identity(UNIFIED_DIM);
+        for (native, &unified) in places.iter().enumerate().take(width) {
+            stats.mean[unified] = mean[native];
+            stats.std[unified] = std[native];
+            if let (Some(lo), Some(hi)) = (&q01, &q99) {
+                stats.q01[unified] = lo[native];
+                stats.q99[unified] = hi[native];
+            }
+            stats.count[unified] = count;
+        }
+        Ok(stats)
+    };
+    Ok(EmbodimentStats {
+        state: feature(state_key, embodiment.state_dim())?,
+        action: feature(action_key, embodiment.action_dim())?,
+    })
+}
+
+/// One line per vector feature of a `meta/stats.json` (cameras left out): its name, the
+/// statistics it has, its width and frame count. What `vlia dataset info` shows.
+pub fn describe(path: &Path) -> Result<Vec<String>> {
+    let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let json: Value = serde_json::from_str(&text).map_err(|source| DataError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let Some(features) = json.as_object() else {
+        return Err(DataError::invalid(path, "stats", "must be a JSON object"));
+    };
+    Ok(features
+        .iter()
+        .filter_map(|(key, entry)| {
+            let mean = entry.get("mean")?.as_array()?;
+            // Cameras' statistics are per channel, nested `(3, 1, 1)`.
+            if mean.first().is_some_and(Value::is_array) {
+                return None;
+            }
+            let stats: Vec<&str> = ["mean", "std", "min", "max", "q01", "q99"]
+                .into_iter()
+                .filter(|s| entry.get(*s).is_some())
+                .collect();
+            let count = entry
+                .get("count")
+                .and_then(|c| c.as_array()?.first()?.as_u64())
+                .map_or_else(|| "count not given".to_string(), |n| format!("{n} frames"));
+            Some(format!(
+                "{key}: {} over {} values ({count})",
+                stats.join(", "),
+                mean.len()
+            ))
+        })
+        .collect())
+}
+
+/// The unified index of each native dimension, found by converting one-hot vectors; an
+/// error unless every native value lands unchanged in a slot of its own.
+fn placement(embodiment: &dyn Embodiment) -> std::result::Result<Vec<usize>, String> {
+    let dim = embodiment.state_dim().max(embodiment.action_dim());
+    let not_placed = || {
+        format!(
+            "embodiment `{}` ({} layout) converts its native values into the unified layout, so a dataset's statistics do not carry over: set data.norm_stats = \"recompute\"",
+            embodiment.name(),
+            embodiment.layout().as_str()
+        )
+    };
+    let zero = embodiment
+        .to_unified(&vec![0.0; dim])
+        .map_err(|_| not_placed())?;
+    if zero.iter().any(|&v| v != 0.0) {
+        return Err(not_placed());
+    }
+    let mut places = Vec::with_capacity(dim);
+    for i in 0..dim {
+        let mut one_hot = vec![0.0; dim];
+        one_hot[i] = 0.5;
+        let unified = embodiment.to_unified(&one_hot).map_err(|_| not_placed())?;
+        let hits: Vec<usize> = (0..UNIFIED_DIM).filter(|&j| unified[j] != 0.0).collect();
+        match hits[..] {
+            [j] if unified[j] == 0.5 && !places.contains(&j) => places.push(j),
+            _ => return Err(not_placed()),
+        }
+    }
+    Ok(places)
 }
 
 fn mean(sorted: &[f64]) -> f64 {

@@ -83,6 +83,42 @@ impl PaliGemma {
         linear(&self.projector, self.vision.forward(pixels)) / width.sqrt()
     }
 
+    /// [`PaliGemma::image_embeddings`] of `pixels` `[N, 3, H, W]` (N = B x C cameras),
+    /// running the vision tower only on the images `present` (`B` rows of `C`) marks:
+    /// an absent camera's rows are zeros, which its masked keys never show.
+    fn present_image_embeddings(&self, pixels: Tensor<4>, present: &[Vec<bool>]) -> Tensor<3> {
+        let flags: Vec<bool> = present.iter().flatten().copied().collect();
+        let kept: Vec<i64> = (0..flags.len() as i64)
+            .filter(|&i| flags[i as usize])
+            .collect();
+        if kept.len() == flags.len() || kept.is_empty() {
+            return self.image_embeddings(pixels);
+        }
+        let device = pixels.device();
+        let encoded = self.image_embeddings(
+            pixels.select(0, Tensor::<1, Int>::from_ints(kept.as_slice(), &device)),
+        );
+        let [n, patches, width] = encoded.dims();
+        // Row n of the table is zeros: every absent image gathers it.
+        let table = Tensor::cat(
+            vec![encoded, Tensor::zeros([1, patches, width], &device)],
+            0,
+        );
+        let mut next = 0;
+        let rows: Vec<i64> = flags
+            .iter()
+            .map(|&here| {
+                if here {
+                    next += 1;
+                    next - 1
+                } else {
+                    n as i64
+                }
+            })
+            .collect();
+        table.select(0, Tensor::<1, Int>::from_ints(rows.as_slice(), &device))
+    }
+
     /// The prefix `[image tokens][text tokens]` as input embeddings.
     ///
     /// # Shapes
@@ -128,7 +164,8 @@ impl vlia_core::Backbone for PaliGemma {
         token_valid: &[Vec<bool>],
     ) -> PrefixCache {
         let [b, cameras, channels, h, w] = images.dims();
-        let image = self.image_embeddings(images.reshape([b * cameras, channels, h, w]));
+        let image = self
+            .present_image_embeddings(images.reshape([b * cameras, channels, h, w]), image_present);
         let [_, patches, width] = image.dims();
         let embeds = Tensor::cat(
             vec![

@@ -15,6 +15,7 @@ use vlia_sim::render::Renderer;
 use vlia_sim::scene::{Scene, Split};
 use vlia_sim::sim::{RobotSim, SimConfig};
 use vlia_sim::world::GazeWorld;
+use vlia_sim::wrist_camera::WristCamera;
 
 use crate::interval::Rate;
 use vlia_train::error::{Result, RunError};
@@ -61,13 +62,14 @@ fn predict_gaze(
     policy: &mut dyn Policy,
     scene: &Scene,
     renderer: &mut Renderer,
+    cameras: &[WristCamera],
 ) -> Result<GazePoint> {
     let sim = RobotSim::new(
         scene.clone(),
         Aloha::new(LayoutKind::ZeroPad),
         SimConfig::default(),
     );
-    let observation = observe(&sim, renderer);
+    let observation = observe(&sim, renderer, cameras)?;
     let output = policy
         .infer(&observation)
         .map_err(|e| RunError::Invalid(format!("the policy failed: {e}")))?;
@@ -88,6 +90,7 @@ pub fn run(
 ) -> Result<(CounterfactualSummary, Vec<CounterfactualCase>)> {
     let config = &setup.config;
     let mut renderer = GazeWorld::renderer(&config.world)?;
+    let cameras = config.world.cameras.as_slice();
     let mut policy = make_policy(setup, model, stats, true, device, config.eval.seed);
     let mut cases = Vec::new();
     let first = config.eval.seed + SEED_OFFSET;
@@ -105,8 +108,8 @@ pub fn run(
             .with_target(other)
             .expect("other is an object index");
         let objects = projections(&original, &renderer);
-        let gaze_original = predict_gaze(&mut policy, &original, &mut renderer)?;
-        let gaze_changed = predict_gaze(&mut policy, &changed, &mut renderer)?;
+        let gaze_original = predict_gaze(&mut policy, &original, &mut renderer, cameras)?;
+        let gaze_changed = predict_gaze(&mut policy, &changed, &mut renderer, cameras)?;
         cases.push(CounterfactualCase {
             followed: nearest_candidate(gaze_changed, &objects) == Some(other),
             original,

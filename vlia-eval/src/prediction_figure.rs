@@ -80,7 +80,7 @@ fn counterfactual_tiles(case: &CounterfactualCase, world: &GazeWorld) -> Result<
         Aloha::new(LayoutKind::ZeroPad),
         SimConfig::default(),
     );
-    let base = upscale(&observe(&sim, &mut renderer).image, SCALE);
+    let base = upscale(&observe(&sim, &mut renderer, &[])?.image, SCALE);
     let mut tiles = [base.clone(), base];
     for (tile, (gaze, target)) in tiles.iter_mut().zip([
         (case.gaze_original, case.original.target),

@@ -244,7 +244,7 @@ fn an_absent_cameras_pixels_change_nothing() {
         );
         (
             out.intention,
-            out.actions.into_data().to_vec::<f32>().unwrap(),
+            out.actions.into_data().try_to_vec::<f32>().unwrap(),
         )
     };
     // Sample 1 lacks camera 1: fill its slot with other pixels.

@@ -6,6 +6,8 @@ use std::ops::Range;
 use serde::{Deserialize, Serialize};
 use vlia_core::config::{ConfigChecker, ConfigProblem};
 
+use crate::wrist_camera::WristCamera;
+
 /// `[world]`: the embedded GazeWorld benchmark's data generation and closed-loop settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
@@ -36,6 +38,11 @@ pub struct WorldConfig {
     pub execute_steps: usize,
     /// Step budget of a closed-loop episode (30 steps per second).
     pub max_steps: usize,
+    /// Wrist cameras rendered besides the head camera for robot frames (demonstrations
+    /// and closed-loop episodes), for a model whose `model.cameras` lists them; human
+    /// clips have the egocentric camera only.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<WristCamera>,
 }
 
 impl Default for WorldConfig {
@@ -52,6 +59,7 @@ impl Default for WorldConfig {
             eye_hand_latency_s: [0.4, 0.7],
             execute_steps: 8,
             max_steps: 300,
+            cameras: Vec::new(),
         }
     }
 }
@@ -96,6 +104,11 @@ impl WorldConfig {
             },
         );
         c.at_least("max_steps", self.max_steps, 1);
+        for (i, camera) in self.cameras.iter().enumerate() {
+            c.check(!self.cameras[..i].contains(camera), "cameras", || {
+                format!("`{}` is listed twice", camera.name())
+            });
+        }
         // Evaluation scenes must never be the scenes robot demonstrations were recorded on.
         let demos = self.seed..self.seed.saturating_add(self.robot_demos as u64);
         let trials = eval_seeds;

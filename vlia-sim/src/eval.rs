@@ -11,9 +11,10 @@ use vlia_embodiments::aloha::Aloha;
 use crate::render::Renderer;
 use crate::scene::{Scene, Split};
 use crate::sim::{Outcome, RobotSim, SimConfig, check_chunk};
+use crate::wrist_camera::{WristCamera, render_wrist_views};
 
 /// Settings of closed-loop episodes.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ClosedLoopConfig {
     /// Actions of each chunk executed before the policy is asked again.
     pub execute_steps: usize,
@@ -24,6 +25,8 @@ pub struct ClosedLoopConfig {
     /// object's projection, the plate's once the object is held), as a human's eyes
     /// would show it; the policy acts on it instead of predicting one.
     pub oracle_intention: bool,
+    /// Wrist cameras the policy sees besides the head camera.
+    pub cameras: Vec<WristCamera>,
 }
 
 impl Default for ClosedLoopConfig {
@@ -33,6 +36,7 @@ impl Default for ClosedLoopConfig {
             max_steps: 300,
             sim: SimConfig::default(),
             oracle_intention: false,
+            cameras: Vec::new(),
         }
     }
 }
@@ -118,22 +122,24 @@ pub fn oracle_intention(sim: &RobotSim, renderer: &Renderer) -> OracleIntention 
     )
 }
 
-/// Renders the robot's current observation.
-pub fn observe(sim: &RobotSim, renderer: &mut Renderer) -> Observation {
+/// Renders the robot's current observation: the head camera and `cameras`.
+pub fn observe(
+    sim: &RobotSim,
+    renderer: &mut Renderer,
+    cameras: &[WristCamera],
+) -> Result<Observation> {
     let scene = sim.scene();
-    let image = renderer.render(
-        &scene.stage(),
-        &sim.bodies(),
-        &sim.aloha().rig().world_from_camera,
-    );
-    Observation {
+    let (stage, bodies) = (scene.stage(), sim.bodies());
+    let image = renderer.render(&stage, &bodies, &sim.aloha().rig().world_from_camera);
+    let views = render_wrist_views(cameras, renderer, &stage, &bodies, sim.aloha(), sim.state())?;
+    Ok(Observation {
         image,
-        views: Default::default(),
+        views,
         instruction: scene.instruction.clone(),
         embodiment: vlia_embodiments::aloha::NAME.into(),
         state: sim.state().to_vec(),
         intention: None,
-    }
+    })
 }
 
 /// Runs one episode of `scene` under `policy`.
@@ -160,7 +166,7 @@ pub fn run_episode(
             sim.fail("ran out of steps");
             break;
         }
-        let mut observation = observe(&sim, renderer);
+        let mut observation = observe(&sim, renderer, &config.cameras)?;
         if config.oracle_intention {
             observation.intention = oracle_intention(&sim, renderer).looked_at(sim.holds_target());
         }

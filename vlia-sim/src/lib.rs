@@ -5,7 +5,7 @@
 //! [`catalogue`], [`language`]), a fast analytic renderer ([`render`], [`raycast`],
 //! [`bodies`]), a kinematic ALOHA simulation ([`sim`]) driven in closed loop by any
 //! [`vlia_core::Policy`] ([`eval`]), a scripted robot expert ([`expert`]) and a random
-//! baseline ([`random_policy`]).
+//! baseline ([`random_policy`]); wrist cameras on the arms ([`wrist_camera`]).
 
 pub mod bodies;
 pub mod catalogue;
@@ -25,6 +25,7 @@ pub mod sources;
 pub mod steering;
 pub mod world;
 pub mod world_preview;
+pub mod wrist_camera;
 
 /// Horizontal field of view of the head cameras, degrees.
 pub const CAMERA_FOV_DEG: f64 = 60.0;

@@ -6,6 +6,7 @@
 use nalgebra::Point3;
 
 use vlia_core::action_chunk::ChunkSteps;
+use vlia_core::sample::Views;
 use vlia_core::{
     Embodiment, GazeLabel, GazePoint, HandMask, Image, LayoutKind, Policy, Result, Sample,
 };
@@ -14,9 +15,10 @@ use vlia_embodiments::aloha::Aloha;
 use crate::bodies::{aloha_bodies, scene_bodies};
 use crate::eval::{ClosedLoopConfig, observe, project_oracle};
 use crate::expert::ScriptedExpert;
-use crate::render::Renderer;
+use crate::render::{Body, Renderer, Stage};
 use crate::scene::{Scene, Split};
 use crate::sim::{Outcome, RobotSim};
+use crate::wrist_camera::{WristCamera, render_wrist_views};
 
 /// One control step of a demonstration.
 #[derive(Clone, Debug, PartialEq)]
@@ -57,7 +59,8 @@ pub fn record_expert_episode(
     let mut sim = RobotSim::new(scene.clone(), aloha, config.sim);
     let mut frames = Vec::new();
     while *sim.outcome() == Outcome::Running && sim.steps() < config.max_steps {
-        let observation = observe(&sim, renderer);
+        // The scripted expert plans from the scene, not from wrist images.
+        let observation = observe(&sim, renderer, &[])?;
         let output = expert
             .infer(&observation)
             .map_err(|e| vlia_core::CoreError::invalid(e.to_string()))?;
@@ -79,10 +82,27 @@ pub fn record_expert_episode(
 impl RobotDemo {
     /// The head-camera image of frame `t`.
     pub fn render(&self, t: usize, renderer: &mut Renderer, aloha: &Aloha) -> Image {
+        let (stage, bodies, _) = self.stage_and_bodies(t, aloha);
+        renderer.render(&stage, &bodies, &aloha.rig().world_from_camera)
+    }
+
+    /// The images of `cameras` at frame `t`.
+    pub fn wrist_views(
+        &self,
+        t: usize,
+        renderer: &mut Renderer,
+        aloha: &Aloha,
+        cameras: &[WristCamera],
+    ) -> Result<Views> {
+        let (stage, bodies, frame) = self.stage_and_bodies(t, aloha);
+        render_wrist_views(cameras, renderer, &stage, &bodies, aloha, &frame.state)
+    }
+
+    fn stage_and_bodies(&self, t: usize, aloha: &Aloha) -> (Stage, Vec<Body>, &RobotFrame) {
         let frame = &self.frames[t.min(self.frames.len() - 1)];
         let mut bodies = scene_bodies(&self.scene, &frame.object_positions);
         bodies.extend(aloha_bodies(aloha, &frame.state));
-        renderer.render(&self.scene.stage(), &bodies, &aloha.rig().world_from_camera)
+        (self.scene.stage(), bodies, frame)
     }
 
     /// The oracle intention at frame `t`: where the head camera sees the instructed
@@ -116,9 +136,11 @@ impl RobotDemo {
         embodiment: &dyn Embodiment,
         renderer: &mut Renderer,
         aloha: &Aloha,
+        cameras: &[WristCamera],
     ) -> Result<Sample> {
         let mut sample = self.sample_without_image(t, horizon, embodiment)?;
         sample.image = self.render(t, renderer, aloha);
+        sample.views = self.wrist_views(t, renderer, aloha, cameras)?;
         Ok(sample)
     }
 

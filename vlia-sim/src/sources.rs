@@ -5,6 +5,8 @@
 
 use std::sync::Arc;
 
+use crate::wrist_camera::WristCamera;
+
 use vlia_core::sample_source::{SampleSource, TrainingSources};
 use vlia_core::{CoreError, Embodiment, GazePoint, Result, Sample};
 use vlia_embodiments::aloha::Aloha;
@@ -72,6 +74,8 @@ pub struct RobotDemoSource {
     aloha: Aloha,
     /// The layout samples are written in (zero padding or aligned).
     layout: Arc<dyn Embodiment>,
+    /// Wrist cameras rendered with each sample (`world.cameras`).
+    cameras: Vec<WristCamera>,
 }
 
 impl RobotDemoSource {
@@ -101,6 +105,7 @@ impl SampleSource for RobotDemoSource {
             self.layout.as_ref(),
             &mut self.renderer,
             &self.aloha,
+            &self.cameras,
         )
     }
 
@@ -126,12 +131,12 @@ impl GazeWorld {
     /// `robot`'s layout.
     pub fn into_sources(self, robot: Arc<dyn Embodiment>) -> TrainingSources {
         let GazeWorld {
+            config,
             on_task,
             wild,
             robot: demos,
             renderer,
             aloha,
-            ..
         } = self;
         let human = |what, clips| -> Box<dyn SampleSource> {
             Box::new(HumanClipSource {
@@ -148,6 +153,7 @@ impl GazeWorld {
                 renderer,
                 aloha,
                 layout: robot,
+                cameras: config.cameras,
             }),
         }
     }

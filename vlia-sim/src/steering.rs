@@ -50,7 +50,7 @@ pub fn steer_scene(
         );
         policy.reset();
         while sim.steps() < steps && *sim.outcome() == Outcome::Running {
-            let mut observation = observe(&sim, renderer);
+            let mut observation = observe(&sim, renderer, &config.cameras)?;
             observation.intention = Some(pixel);
             let output = policy
                 .infer(&observation)

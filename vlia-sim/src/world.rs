@@ -52,6 +52,7 @@ impl GazeWorld {
             max_steps: config.max_steps,
             sim: SimConfig::default(),
             oracle_intention: false,
+            cameras: config.cameras.clone(),
         }
     }
 
@@ -165,7 +166,14 @@ impl GazeWorld {
             }
             Source::Robot => {
                 let demo = self.robot.get(index).ok_or_else(missing)?;
-                demo.sample(t, horizon, robot, &mut self.renderer, &self.aloha)
+                demo.sample(
+                    t,
+                    horizon,
+                    robot,
+                    &mut self.renderer,
+                    &self.aloha,
+                    &self.config.cameras,
+                )
             }
         }
     }

@@ -346,7 +346,42 @@ impl ExperimentConfig {
     /// Each training phase must find data for the sources it mixes: pre-training reads
     /// in-the-wild human clips; post-training mixes on-task human clips and robot demos
     /// at `data.human_fraction`.
+    /// Every camera the model takes besides the gaze camera comes from GazeWorld's
+    /// wrist cameras or a dataset's camera map, and GazeWorld renders none it does not take.
+    fn check_cameras(&self, problems: &mut Vec<ConfigProblem>) {
+        let views = self.model.views();
+        let rendered: Vec<&str> = self.world.cameras.iter().map(|c| c.name()).collect();
+        let mut c = ConfigChecker {
+            prefix: "model",
+            problems,
+        };
+        for view in &views {
+            let from_data = self
+                .data
+                .sources
+                .entries()
+                .any(|(_, d)| d.cameras.contains_key(view));
+            c.check(from_data || rendered.contains(&view.as_str()), "cameras", || {
+                format!(
+                    "no source has camera `{view}`: GazeWorld renders it when world.cameras lists it (cam_left_wrist, cam_right_wrist), a dataset when its data.sources.*.cameras map names it"
+                )
+            });
+        }
+        let mut c = ConfigChecker {
+            prefix: "world",
+            problems: c.problems,
+        };
+        for name in &rendered {
+            c.check(views.iter().any(|v| v == name), "cameras", || {
+                format!(
+                    "GazeWorld would render `{name}`, which the model does not take: add it to model.cameras, or take it out of world.cameras"
+                )
+            });
+        }
+    }
+
     fn check_sources(&self, problems: &mut Vec<ConfigProblem>) {
+        self.check_cameras(problems);
         let mut c = ConfigChecker {
             prefix: "world",
             problems,

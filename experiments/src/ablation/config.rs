@@ -1,7 +1,8 @@
 //! The ablation TOML: `[ablation]` (name, output folder, default preset), `[base]` (an
 //! experiment config without `[run]`, shared by every variant), `[presets.<name>]`
 //! (overrides merged over the base: step and trial counts) and `[[variants]]` (a name,
-//! whether it is pre-trained on human data, and `set` overrides merged last).
+//! whether it is pre-trained on human data, and `set` overrides merged last). A file
+//! may extend another (`[ablation] extends`): a study of its own rows on the same base.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -34,6 +35,11 @@ pub struct AblationHeader {
     /// Variants expected to succeed more often than others (`[[ablation.comparisons]]`).
     #[serde(default)]
     pub comparisons: Vec<ComparisonSpec>,
+    /// Another ablation file (relative to this one) whose `[base]` and `[presets]` this
+    /// one starts from; its own `[base]` and presets are merged over them, and only its
+    /// own variants, gates and comparisons count.
+    #[serde(default)]
+    pub extends: Option<PathBuf>,
 }
 
 fn default_output_dir() -> PathBuf {
@@ -58,6 +64,7 @@ pub struct Variant {
 #[serde(deny_unknown_fields)]
 pub struct AblationConfig {
     pub ablation: AblationHeader,
+    #[serde(default)]
     pub base: toml::Table,
     #[serde(default)]
     pub presets: BTreeMap<String, toml::Table>,
@@ -104,10 +111,45 @@ impl AblationConfig {
         Self::parse(&text, path)
     }
 
-    /// Parses and checks ablation text; `path` names it in messages.
+    /// Parses and checks ablation text; `path` names it in messages, and an `extends`
+    /// file is found beside it.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
-        let config: AblationConfig =
+        let mut config: AblationConfig =
             toml::from_str(text).map_err(|e| RunError::file(path, format!("{e}")))?;
+        if let Some(parent) = &config.ablation.extends {
+            let parent_path = path.parent().unwrap_or(Path::new(".")).join(parent);
+            if parent_path == path {
+                return Err(RunError::file(
+                    path,
+                    "[ablation] extends: a file cannot extend itself",
+                ));
+            }
+            let text = std::fs::read_to_string(&parent_path).map_err(|e| {
+                RunError::file(
+                    path,
+                    format!("[ablation] extends = {}: {e}", parent.display()),
+                )
+            })?;
+            let parent: AblationConfig =
+                toml::from_str(&text).map_err(|e| RunError::file(&parent_path, format!("{e}")))?;
+            if parent.ablation.extends.is_some() {
+                return Err(RunError::file(
+                    path,
+                    format!(
+                        "[ablation] extends = {}: that file extends another; extend the base file itself",
+                        parent_path.display()
+                    ),
+                ));
+            }
+            let mut base = parent.base;
+            deep_merge(&mut base, &config.base);
+            config.base = base;
+            let mut presets = parent.presets;
+            for (name, preset) in &config.presets {
+                deep_merge(presets.entry(name.clone()).or_default(), preset);
+            }
+            config.presets = presets;
+        }
         if config.variants.is_empty() {
             return Err(RunError::file(
                 path,
@@ -238,6 +280,44 @@ mod tests {
             "{message}"
         );
         assert!(message.contains("no variant `theirs`"), "{message}");
+    }
+
+    /// The wrist-camera study extends the main ablation: its base and presets, its own
+    /// rows, each a valid config.
+    #[test]
+    fn an_ablation_extends_another_files_base_and_presets() {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let main = AblationConfig::load(&configs.join("ablation.toml")).unwrap();
+        let study = AblationConfig::load(&configs.join("ablation_wrist_cameras.toml")).unwrap();
+        assert_eq!(study.base, main.base);
+        assert_eq!(study.presets, main.presets);
+        assert_eq!(study.variants.len(), 4);
+        let registry = vlia_embodiments::builtin_registry();
+        let (_, full) = study.preset(Some("full")).unwrap();
+        for variant in &study.variants {
+            let config = study.variant_config(variant, full, &registry).unwrap();
+            let wrist = variant.name.contains("wrist");
+            assert_eq!(config.world.cameras.len(), if wrist { 2 } else { 0 });
+            assert_eq!(config.model.views().len(), config.world.cameras.len());
+        }
+        // The rows without wrist cameras are the main table's rows.
+        let (_, main_full) = main.preset(Some("full")).unwrap();
+        let ours = |c: &AblationConfig, p| c.variant_config(&c.variants[0], p, &registry).unwrap();
+        assert_eq!(ours(&study, full), ours(&main, main_full));
+
+        let dir = std::env::temp_dir().join(format!("vlia-extends-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let looping = dir.join("self.toml");
+        let text = "[ablation]\nname = \"a\"\ndefault_preset = \"q\"\nextends = \"self.toml\"\n[[variants]]\nname = \"x\"\npretrain = false\n";
+        std::fs::write(&looping, text).unwrap();
+        let message = AblationConfig::load(&looping).unwrap_err().to_string();
+        assert!(message.contains("cannot extend itself"), "{message}");
+        let missing = text.replace("self.toml", "absent.toml");
+        let message = AblationConfig::parse(&missing, &looping)
+            .unwrap_err()
+            .to_string();
+        assert!(message.contains("extends = absent.toml"), "{message}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -107,19 +107,11 @@ fn three_cameras_at_480x640_train_and_serve_to_the_openpi_client() {
     }
 
     let served = common::serve(&checkpoint);
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/openpi_client_aloha.py");
-    let out = Command::new(common::openpi_client_python())
-        .arg(script)
-        .arg(served.port.to_string())
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
+    common::openpi_client_check(
+        &served,
+        "openpi_client_aloha.py",
+        "openpi-client ALOHA check passed",
     );
-    assert!(out.status.success(), "openpi-client check failed:\n{text}");
-    assert!(text.contains("openpi-client ALOHA check passed"), "{text}");
 }
 
 /// Fine-tuning from a checkpoint keeps its statistics with "from_checkpoint" and

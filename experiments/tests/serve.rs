@@ -5,7 +5,6 @@
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 mod common;
 use std::sync::OnceLock;
@@ -358,20 +357,10 @@ fn healthz_answers_ok_over_plain_http() {
 
 #[test]
 fn the_real_openpi_client_drives_vlia_serve() {
-    let python = common::openpi_client_python();
     let served = common::serve(checkpoint());
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/openpi_client_check.py");
-    let out = Command::new(python)
-        .arg(script)
-        .arg(served.port.to_string())
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
+    common::openpi_client_check(
+        &served,
+        "openpi_client_check.py",
+        "openpi-client check passed",
     );
-    assert!(out.status.success(), "openpi-client check failed:\n{text}");
-    assert!(text.contains("openpi-client check passed"), "{text}");
-    drop(served);
 }

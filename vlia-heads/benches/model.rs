@@ -15,6 +15,10 @@
 //! repetition, steadier than the median when other work shares the machine.
 //! `-- --device wgpu` runs on the GPU (build with `--features wgpu`); the default is flex
 //! on one CPU thread.
+//!
+//! `-- cameras` times `small`'s inference with 1 camera, 3 cameras, and 3 cameras of
+//! which the two wrist views are absent (masked: the vision tower skips them), in one
+//! run, with the ratios to one camera.
 
 use std::time::{Duration, Instant};
 
@@ -68,10 +72,21 @@ fn config(preset: &str) -> VliaConfig {
 }
 
 fn batch(b: usize, image: usize, device: &Device) -> (VliaInputs, VliaTargets) {
+    batch_with_cameras(b, image, &[true], device)
+}
+
+/// A batch whose samples each have `present.len()` cameras, present as marked.
+fn batch_with_cameras(
+    b: usize,
+    image: usize,
+    present: &[bool],
+    device: &Device,
+) -> (VliaInputs, VliaTargets) {
     let mut rng = StdRng::seed_from_u64(0);
+    let cameras = present.len();
     let inputs = VliaInputs {
-        images: normal_tensor(&mut rng, [b, 1, 3, image, image], device).clamp(-1.0, 1.0),
-        image_present: vec![vec![true]; b],
+        images: normal_tensor(&mut rng, [b, cameras, 3, image, image], device).clamp(-1.0, 1.0),
+        image_present: vec![present.to_vec(); b],
         text: Tensor::<2, Int>::ones([b, TEXT], device),
         text_valid: vec![(0..TEXT).map(|i| i < 8).collect(); b],
         states: normal_tensor(&mut rng, [b, 48], device),
@@ -212,6 +227,69 @@ fn time_training(
     (train_ms, train_fastest_ms)
 }
 
+/// Median inference time (CoT + 10 Euler steps, batch 1) of `model` on `inputs`, with
+/// its prefix part.
+fn time_inference(model: &Vlia, inputs: &VliaInputs, reps: usize, device: &Device) -> (f64, f64) {
+    let mut rng = StdRng::seed_from_u64(2);
+    let (mut total, mut prefix) = (Vec::new(), Vec::new());
+    for i in 0..=reps {
+        let noise = normal_tensor(&mut rng, [1, HORIZON, 48], device);
+        let start = Instant::now();
+        let out = model.infer(
+            inputs,
+            &settings(),
+            true,
+            noise,
+            &IntentionChoice::Greedy,
+            &mut rng,
+        );
+        if i > 0 {
+            total.push(ms(start.elapsed()));
+            prefix.push(ms(out.prefix_time));
+        }
+    }
+    (median(total), median(prefix))
+}
+
+/// `-- cameras`: `small`'s inference with one camera and with three, all present or the
+/// wrist views absent, interleaved so that the machine's drift falls on all alike.
+fn time_cameras(reps: Option<usize>, device: &Device) {
+    let cfg = config("small");
+    let image = cfg.vlm.vision.image_size;
+    let model: Vlia = cfg.init(device).expect("compatible preset");
+    let layouts: [(&str, &[bool]); 3] = [
+        ("1 camera", &[true]),
+        ("3 cameras", &[true, true, true]),
+        ("3 cameras, wrists absent", &[true, false, false]),
+    ];
+    let inputs: Vec<VliaInputs> = layouts
+        .iter()
+        .map(|(_, present)| batch_with_cameras(1, image, present, device).0)
+        .collect();
+    let rounds = 5;
+    let mut totals = vec![Vec::new(); layouts.len()];
+    let mut prefixes = vec![Vec::new(); layouts.len()];
+    for _ in 0..rounds {
+        for (i, inputs) in inputs.iter().enumerate() {
+            let (total, prefix) = time_inference(&model, inputs, reps.unwrap_or(4), device);
+            totals[i].push(total);
+            prefixes[i].push(prefix);
+        }
+    }
+    let (one_total, one_prefix) = (median(totals[0].clone()), median(prefixes[0].clone()));
+    println!(
+        "small inference by cameras (CoT + 10 Euler steps, batch 1, median of {rounds} interleaved rounds):"
+    );
+    for (i, (name, _)) in layouts.iter().enumerate() {
+        let (total, prefix) = (median(totals[i].clone()), median(prefixes[i].clone()));
+        println!(
+            "  {name:<26} {total:>7.1} ms ({:.2}x one camera), prefix {prefix:>6.1} ms ({:.2}x)",
+            total / one_total,
+            prefix / one_prefix
+        );
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let only = args
@@ -237,6 +315,10 @@ fn main() {
             Ok(n) if n > 0 => n,
             _ => exit_with("--reps takes a positive whole number of repetitions"),
         });
+    if args.iter().any(|a| a == "cameras") {
+        time_cameras(reps, &device);
+        return;
+    }
     let mut results = serde_json::Map::new();
     let backend = match choice {
         DeviceChoice::Flex => "Burn flex CPU backend".to_string(),

@@ -18,7 +18,7 @@ use request::{ServeSpec, ServedEmbodiment};
 use server::ServeInfo;
 
 /// How `vlia serve` is asked to run a checkpoint.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct ServeOptions {
     /// Key of the gaze camera under the request's `images` (absent: the model's
     /// `gaze_camera`). The model's other cameras are read under their own names.
@@ -29,15 +29,6 @@ pub struct ServeOptions {
     pub seed: u64,
 }
 
-impl Default for ServeOptions {
-    fn default() -> Self {
-        ServeOptions {
-            image_key: None,
-            cot: None,
-            seed: 0,
-        }
-    }
-}
 
 /// Everything `server::start` needs, read from a checkpoint: its own config and
 /// normalisation statistics, or `config` when given (refused when it changes what the

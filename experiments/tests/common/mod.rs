@@ -163,3 +163,24 @@ pub fn serve(checkpoint: &Path) -> Served {
     }
     served
 }
+
+/// Runs the openpi-client script `tests/<script>` against `served` and checks that it
+/// printed `passed` (its last line).
+#[allow(dead_code)]
+pub fn openpi_client_check(served: &Served, script: &str, passed: &str) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests")
+        .join(script);
+    let out = Command::new(openpi_client_python())
+        .arg(script)
+        .arg(served.port.to_string())
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "openpi-client check failed:\n{text}");
+    assert!(text.contains(passed), "{text}");
+}

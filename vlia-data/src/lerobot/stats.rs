@@ -156,14 +156,7 @@ pub fn embodiment_stats(
     embodiment: &dyn Embodiment,
     mode: NormMode,
 ) -> Result<EmbodimentStats> {
-    let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let json: Value = serde_json::from_str(&text).map_err(|source| DataError::Json {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let json = read_json(path)?;
     let places = placement(embodiment).map_err(|why| DataError::invalid(path, "stats", why))?;
     let feature = |key: &str, width: usize| -> Result<NormStats> {
         let entry = json.get(key).ok_or_else(|| {
@@ -250,14 +243,7 @@ pub fn embodiment_stats(
 /// One line per vector feature of a `meta/stats.json` (cameras left out): its name, the
 /// statistics it has, its width and frame count. What `vlia dataset info` shows.
 pub fn describe(path: &Path) -> Result<Vec<String>> {
-    let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let json: Value = serde_json::from_str(&text).map_err(|source| DataError::Json {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let json = read_json(path)?;
     let Some(features) = json.as_object() else {
         return Err(DataError::invalid(path, "stats", "must be a JSON object"));
     };
@@ -284,6 +270,17 @@ pub fn describe(path: &Path) -> Result<Vec<String>> {
             ))
         })
         .collect())
+}
+
+fn read_json(path: &Path) -> Result<Value> {
+    let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| DataError::Json {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// The unified index of each native dimension, found by converting one-hot vectors; an

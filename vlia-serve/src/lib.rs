@@ -29,7 +29,6 @@ pub struct ServeOptions {
     pub seed: u64,
 }
 
-
 /// Everything `server::start` needs, read from a checkpoint: its own config and
 /// normalisation statistics, or `config` when given (refused when it changes what the
 /// weights mean).

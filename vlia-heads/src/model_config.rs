@@ -46,7 +46,7 @@ pub fn vlia_config(
     if config.preset == ModelPreset::PaliGemma3b224 {
         if image_size != vlm.vision.image_size {
             return Err(HeadsError::Invalid(format!(
-                "paligemma-3b-224 takes 224x224 images, the data has {image_size}x{image_size}"
+                "paligemma-3b-224 takes 224x224 images: set model.image_size = 224 (the model input is {image_size}x{image_size}; cameras of any size are fitted to it)"
             )));
         }
     } else {

@@ -254,6 +254,10 @@ impl ModelConfig {
             format!("must be at most 1024, got {}", self.horizon)
         });
         c.at_least("euler_steps", self.euler_steps, 1);
+        // Each step is a pass of the expert: 1,000 is 100 times the paper's 10.
+        c.check(self.euler_steps <= 1000, "euler_steps", || {
+            format!("must be at most 1000, got {}", self.euler_steps)
+        });
         c.in_range("lambda_action", self.lambda_action, 0.0, 1e6);
         c.in_range(
             "intention_label_sigma_px",

@@ -64,6 +64,9 @@ impl Default for WorldConfig {
     }
 }
 
+/// The most demonstrations of one kind GazeWorld generates.
+const MAX_DEMONSTRATIONS: usize = 100_000;
+
 impl WorldConfig {
     /// `horizon` is the model's action horizon; `eval_seeds` the scene seeds evaluation
     /// draws (none may be a demonstration's).
@@ -89,6 +92,17 @@ impl WorldConfig {
                     )
                 },
             );
+        }
+        // Demonstrations are generated and kept in memory (tens of KB each): a bound well
+        // above the ablation's thousands, refused before generation starts.
+        for (key, count) in [
+            ("human_on_task_clips", self.human_on_task_clips),
+            ("human_wild_clips", self.human_wild_clips),
+            ("robot_demos", self.robot_demos),
+        ] {
+            c.check(count <= MAX_DEMONSTRATIONS, key, || {
+                format!("must be at most {MAX_DEMONSTRATIONS}, got {count}")
+            });
         }
         c.at_least("execute_steps", self.execute_steps, 1);
         c.at_least("tasks_per_scene", self.tasks_per_scene, 1);

@@ -581,6 +581,11 @@ impl TrainConfig {
         });
         if let Some(lora) = &self.lora {
             c.at_least("lora.rank", lora.rank, 1);
+            // Wider than any weight's side (PaliGemma-3B's widest is 16,384; a rank above a
+            // side adds nothing): refused before the adapters are allocated.
+            c.check(lora.rank <= 4096, "lora.rank", || {
+                format!("must be at most 4096, got {}", lora.rank)
+            });
             if let Some(alpha) = lora.alpha {
                 c.check(alpha.is_finite() && alpha > 0.0, "lora.alpha", || {
                     format!("must be a positive number, got {alpha}")

@@ -7,6 +7,10 @@ use std::path::Path;
 
 use crate::error::{DataError, Result};
 
+/// The widest zero padding accepted: a file name component, not an allocation (the
+/// templates LeRobot writes use 3 and 6).
+const MAX_WIDTH: usize = 32;
+
 /// A value to put into a template.
 pub enum Arg<'a> {
     Int(usize),
@@ -41,6 +45,11 @@ pub fn fill(template: &str, args: &[(&str, Arg)], info: &Path) -> Result<String>
                     .and_then(|s| s.strip_suffix('d'))
                     .and_then(|s| s.parse::<usize>().ok())
                     .ok_or_else(|| bad(format!("unsupported format `{spec}` (expected 0Nd)")))?;
+                if width > MAX_WIDTH {
+                    return Err(bad(format!(
+                        "`{spec}` pads to {width} digits; at most {MAX_WIDTH} are accepted"
+                    )));
+                }
                 out.push_str(&format!("{v:0width$}"));
             }
             (Arg::Text(t), "") => out.push_str(t),
@@ -82,5 +91,8 @@ mod tests {
         assert_eq!(v21, "data/chunk-001/episode_001042.parquet");
         assert!(fill("x/{nope}.parquet", &[], info).is_err());
         assert!(fill("x/{a:3x}", &[("a", Arg::Int(1))], info).is_err());
+        // A huge width is refused, not allocated (a panic before).
+        let huge = fill("x/{a:0100000000000d}", &[("a", Arg::Int(1))], info).unwrap_err();
+        assert!(huge.to_string().contains("at most 32"), "{huge}");
     }
 }

@@ -295,4 +295,33 @@ mod tests {
         let b = request(NdArray::from_u8(vec![3, h, w], chw));
         assert_eq!(a.observation.image, b.observation.image);
     }
+
+    /// A CHW shape whose product overflows, over a few bytes: an error naming the shape,
+    /// never an index out of bounds.
+    #[test]
+    fn an_image_shape_that_overflows_is_refused() {
+        for shape in [
+            vec![3, 4_293_939_527, 1_431_998_437],
+            vec![4_293_939_527, 1_431_998_437, 3],
+        ] {
+            let camera = NdArray {
+                dtype: "|u1".into(),
+                shape: shape.clone(),
+                data: vec![7; 4096],
+            };
+            let value = Value::Map(vec![
+                (
+                    Value::from("images"),
+                    Value::Map(vec![(Value::from("cam_high"), camera.to_value())]),
+                ),
+                (
+                    Value::from("state"),
+                    NdArray::from_f32(vec![14], &[0.0; 14]).to_value(),
+                ),
+                (Value::from("prompt"), Value::from("lift the cube")),
+            ]);
+            let err = parse(&decode(&encode(&value)).unwrap(), &spec(5)).unwrap_err();
+            assert!(err.contains("images/cam_high"), "{shape:?}: {err}");
+        }
+    }
 }

@@ -269,6 +269,23 @@ mod tests {
         );
     }
 
+    /// A request with `camera` as `cam_high`, ALOHA's zero state and a prompt, through
+    /// msgpack and the parser.
+    fn one_camera_request(camera: NdArray) -> Result<Request, String> {
+        let value = Value::Map(vec![
+            (
+                Value::from("images"),
+                Value::Map(vec![(Value::from("cam_high"), camera.to_value())]),
+            ),
+            (
+                Value::from("state"),
+                NdArray::from_f32(vec![14], &[0.0; 14]).to_value(),
+            ),
+            (Value::from("prompt"), Value::from("lift the cube")),
+        ]);
+        parse(&decode(&encode(&value)).unwrap(), &spec(5))
+    }
+
     #[test]
     fn chw_and_hwc_cameras_give_the_same_observation() {
         let (w, h) = (5usize, 4usize);
@@ -277,20 +294,7 @@ mod tests {
             .flat_map(|c| (0..w * h).map(move |p| (c, p)))
             .map(|(c, p)| hwc[p * 3 + c])
             .collect();
-        let request = |camera: NdArray| {
-            let value = Value::Map(vec![
-                (
-                    Value::from("images"),
-                    Value::Map(vec![(Value::from("cam_high"), camera.to_value())]),
-                ),
-                (
-                    Value::from("state"),
-                    NdArray::from_f32(vec![14], &[0.0; 14]).to_value(),
-                ),
-                (Value::from("prompt"), Value::from("lift the cube")),
-            ]);
-            parse(&decode(&encode(&value)).unwrap(), &spec(5)).unwrap()
-        };
+        let request = |camera: NdArray| one_camera_request(camera).unwrap();
         let a = request(NdArray::from_u8(vec![h, w, 3], hwc));
         let b = request(NdArray::from_u8(vec![3, h, w], chw));
         assert_eq!(a.observation.image, b.observation.image);
@@ -309,18 +313,7 @@ mod tests {
                 shape: shape.clone(),
                 data: vec![7; 4096],
             };
-            let value = Value::Map(vec![
-                (
-                    Value::from("images"),
-                    Value::Map(vec![(Value::from("cam_high"), camera.to_value())]),
-                ),
-                (
-                    Value::from("state"),
-                    NdArray::from_f32(vec![14], &[0.0; 14]).to_value(),
-                ),
-                (Value::from("prompt"), Value::from("lift the cube")),
-            ]);
-            let err = parse(&decode(&encode(&value)).unwrap(), &spec(5)).unwrap_err();
+            let err = one_camera_request(camera).unwrap_err();
             assert!(err.contains("images/cam_high"), "{shape:?}: {err}");
         }
     }

@@ -108,6 +108,9 @@ impl schemars::JsonSchema for NormStatsChoice {
     }
 }
 
+/// The highest frame rate a config may state.
+pub const MAX_FPS: f64 = 1000.0;
+
 impl DataConfig {
     pub fn check(&self, problems: &mut Vec<ConfigProblem>) {
         let mut c = ConfigChecker {
@@ -119,7 +122,24 @@ impl DataConfig {
         if let Some(share) = self.intention_share {
             c.in_range("intention_share", share, 0.0, 1.0);
         }
+        // Frame rates past any camera's (1,000 fps) only come from typos, and 1e308
+        // would turn a clip into two frames.
         c.positive("fps", self.fps);
+        c.check(self.fps <= MAX_FPS, "fps", || {
+            format!(
+                "{} is past the {MAX_FPS} frames per second any camera records",
+                self.fps
+            )
+        });
+        for (role, source) in self.sources.entries() {
+            if let Some(fps) = source.fps {
+                let key = format!("sources.{}.fps", role.as_str());
+                c.positive(&key, fps);
+                c.check(fps <= MAX_FPS, &key, || {
+                    format!("{fps} is past the {MAX_FPS} frames per second any camera records")
+                });
+            }
+        }
         c.positive(
             "gaze_filter.saccade_velocity_deg_s",
             self.gaze_filter.saccade_velocity_deg_s,

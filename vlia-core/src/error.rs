@@ -76,4 +76,39 @@ pub fn check_finite(what: &str, values: &[f32]) -> Result<(), CoreError> {
     }
 }
 
+/// The largest magnitude a state or action value read from a dataset may have. 1e6 is
+/// far beyond any joint angle (rad), position (m), gripper width or encoder count a
+/// robot or hand tracker reports; a larger value is a unit error or a corrupt row, and
+/// it would swamp the normalisation statistics (one action of 3e38 gives a std of 1e37).
+pub const MAX_ABS_VALUE: f32 = 1e6;
+
+/// Checks that every element of `values` is finite and at most [`MAX_ABS_VALUE`] in
+/// magnitude.
+pub fn check_magnitude(what: &str, values: &[f32]) -> Result<(), CoreError> {
+    check_finite(what, values)?;
+    match values.iter().position(|v| v.abs() > MAX_ABS_VALUE) {
+        Some(index) => Err(CoreError::invalid(format!(
+            "{what}: value {} at index {index} is beyond +-{MAX_ABS_VALUE:e}; check the dataset's units",
+            values[index]
+        ))),
+        None => Ok(()),
+    }
+}
+
 pub type Result<T, E = CoreError> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn magnitudes_past_the_limit_and_non_finite_values_are_refused() {
+        assert!(check_magnitude("row", &[0.0, -1e6, 1e6]).is_ok());
+        let huge = check_magnitude("row", &[0.0, 3e38])
+            .unwrap_err()
+            .to_string();
+        assert!(huge.contains("index 1") && huge.contains("units"), "{huge}");
+        assert!(check_magnitude("row", &[f32::NAN]).is_err());
+        assert!(check_magnitude("row", &[f32::NEG_INFINITY]).is_err());
+    }
+}

@@ -21,8 +21,18 @@ impl ImageSize {
                 "image size must be non-zero, got {width}x{height}"
             )));
         }
+        if width > Self::MAX_SIDE || height > Self::MAX_SIDE {
+            return Err(CoreError::invalid(format!(
+                "an image of {width}x{height} pixels is past the {} pixel side VLIA reads (16K video)",
+                Self::MAX_SIDE
+            )));
+        }
         Ok(ImageSize { width, height })
     }
+
+    /// The longest side an image may have: 16K video; a larger one is a corrupt header
+    /// whose pixels would take gigabytes per frame.
+    pub const MAX_SIDE: u32 = 16384;
 
     /// Length of the diagonal in pixels.
     pub fn diagonal(&self) -> f32 {

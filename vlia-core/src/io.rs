@@ -39,7 +39,8 @@ pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
 }
 
 /// Writes `bytes` to `path` atomically: into a temporary file in the same directory,
-/// flushed to disk, then renamed over `path`. Parent directories are created.
+/// flushed to disk, then renamed over `path`. Parent directories are created. Something
+/// other than a regular file at `path` is refused (the rename would replace it).
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
     let io_err = |source| CoreError::Io {
         path: path.to_path_buf(),
@@ -50,6 +51,7 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
         _ => Path::new("."),
     };
     fs::create_dir_all(dir).map_err(io_err)?;
+    crate::output_path::check_regular_or_absent(path)?;
     let file_name = path
         .file_name()
         .ok_or_else(|| CoreError::invalid(format!("{} is not a file path", path.display())))?;

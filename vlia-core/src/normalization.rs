@@ -299,6 +299,17 @@ impl DatasetStats {
                         path.display()
                     )));
                 }
+                // A statistic of NaN or beyond any real quantity's scale would turn every
+                // normalised value and every served action into garbage.
+                for (stat, values) in [
+                    ("mean", &s.mean),
+                    ("std", &s.std),
+                    ("q01", &s.q01),
+                    ("q99", &s.q99),
+                ] {
+                    let what = format!("{}: `{name}.{which}.{stat}`", path.display());
+                    crate::error::check_magnitude(&what, values)?;
+                }
             }
         }
         Ok(stats)

@@ -3,9 +3,9 @@
 //! killed run never leaves a stale lock behind; the file names the holder's pid for the
 //! error message of anyone else who tries.
 
-use std::fs::{File, OpenOptions, TryLockError};
-use std::io::{Read, Seek, SeekFrom, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use vlia_core::file_lock::{FileLock, LockError};
 
 use crate::error::{Result, RunError};
 
@@ -15,46 +15,24 @@ pub const LOCK_FILE: &str = ".lock";
 /// A held run-folder lock; released on drop.
 #[derive(Debug)]
 pub struct RunLock {
-    path: PathBuf,
-    // Holding the open file holds the lock.
-    _file: File,
+    lock: FileLock,
 }
 
 impl RunLock {
     /// Locks `run_dir` (created if missing), or explains who holds it.
     pub fn acquire(run_dir: &Path) -> Result<RunLock> {
-        std::fs::create_dir_all(run_dir).map_err(|e| RunError::file(run_dir, e))?;
-        let path = run_dir.join(LOCK_FILE);
-        let io = |e: std::io::Error| RunError::file(&path, e);
-        let mut file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(io)?;
-        match file.try_lock() {
-            Ok(()) => {}
-            Err(TryLockError::WouldBlock) => {
-                let mut holder = String::new();
-                // Best effort: the holder may be between truncating and writing its pid.
-                let _ = file.read_to_string(&mut holder);
-                return Err(RunError::RunInUse {
-                    run_dir: run_dir.to_path_buf(),
-                    holder: holder.trim().parse().ok(),
-                });
-            }
-            Err(TryLockError::Error(e)) => return Err(io(e)),
+        match FileLock::acquire(&run_dir.join(LOCK_FILE)) {
+            Ok(lock) => Ok(RunLock { lock }),
+            Err(LockError::Held { holder }) => Err(RunError::RunInUse {
+                run_dir: run_dir.to_path_buf(),
+                holder,
+            }),
+            Err(LockError::Io(e)) => Err(e.into()),
         }
-        file.set_len(0).map_err(io)?;
-        file.seek(SeekFrom::Start(0)).map_err(io)?;
-        write!(file, "{}", std::process::id()).map_err(io)?;
-        file.sync_data().map_err(io)?;
-        Ok(RunLock { path, _file: file })
     }
 
     pub fn path(&self) -> &Path {
-        &self.path
+        self.lock.path()
     }
 }
 

@@ -294,10 +294,25 @@ fn bad_requests_are_refused_with_1011_and_the_reason_while_others_are_served() {
             "not valid msgpack",
         ),
         (Message::Text("{}".into()), "binary msgpack frames"),
+        // Finite but far outside the training data: the model's answer overflows and is
+        // refused instead of sent.
+        (
+            with(
+                "state",
+                NdArray::from_f32(vec![ALOHA_STATE], &[1e38; ALOHA_STATE]).to_value(),
+            ),
+            "nothing was sent",
+        ),
+        // A megabyte prompt is quoted by its start and length.
+        (
+            with("prompt", Value::from("cube ".repeat(200_000))),
+            "... (1000000 bytes)",
+        ),
     ];
     for (frame, expected) in cases {
         let (text, code) = refusal(&server, frame);
         assert!(text.contains(expected), "expected `{expected}` in: {text}");
+        assert!(text.len() < 1000, "{} bytes of error text", text.len());
         assert_eq!(code, CloseCode::Error, "{text}");
     }
     // Still serving.
@@ -342,17 +357,86 @@ fn concurrent_clients_each_get_their_own_answer_and_a_vanished_client_harms_none
     });
 }
 
+/// A frame whose header announces more than the server's limit is refused as soon as
+/// the header arrives: the reason names the limit and the close code is 1009.
 #[test]
-fn healthz_answers_ok_over_plain_http() {
+fn an_oversize_frame_is_closed_with_1009_and_the_limit() {
     let server = server();
+    let (mut ws, _) = client(&server);
+    // A masked binary frame header with a 64-bit payload length of limit + 1; no payload.
+    let length = (vlia_serve::server::MAX_REQUEST_BYTES as u64 + 1).to_be_bytes();
+    let mut header = vec![0x82, 0xff];
+    header.extend_from_slice(&length);
+    header.extend_from_slice(&[1, 2, 3, 4]);
+    match ws.get_mut() {
+        tokio_tungstenite::tungstenite::stream::MaybeTlsStream::Plain(tcp) => {
+            tcp.write_all(&header).unwrap()
+        }
+        _ => unreachable!("the test connects without TLS"),
+    }
+    let text = match ws.read().unwrap() {
+        Message::Text(t) => t.to_string(),
+        other => panic!("expected the reason, got {other:?}"),
+    };
+    assert!(text.contains("limit of 64 MiB"), "{text}");
+    let code = loop {
+        match ws.read() {
+            Ok(Message::Close(Some(close))) => break close.code,
+            Ok(_) => continue,
+            Err(e) => panic!("expected a close frame, got {e}"),
+        }
+    };
+    assert_eq!(code, CloseCode::Size);
+}
+
+fn plain_http(server: &RunningServer, request: &[u8]) -> String {
     let mut stream = TcpStream::connect(server.addr).unwrap();
-    stream
-        .write_all(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n")
-        .unwrap();
+    stream.write_all(request).unwrap();
     let mut response = String::new();
     stream.read_to_string(&mut response).unwrap();
-    assert!(response.starts_with("HTTP/1.1 200 OK"), "{response}");
-    assert!(response.ends_with("\r\n\r\nOK\n"), "{response}");
+    response
+}
+
+#[test]
+fn plain_http_gets_an_http_answer_with_the_reason() {
+    let server = server();
+    let healthz = plain_http(&server, b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n");
+    assert!(healthz.starts_with("HTTP/1.1 200 OK"), "{healthz}");
+    assert!(healthz.ends_with("\r\n\r\nOK\n"), "{healthz}");
+    let cases: [(&[u8], &str, &str); 4] = [
+        (
+            b"GET / HTTP/1.1\r\nHost: localhost\r\n\r\n",
+            "426 Upgrade Required",
+            "websocket policy server",
+        ),
+        (
+            b"POST / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\r\n",
+            "400 Bad Request",
+            "a GET request, not POST",
+        ),
+        (
+            b"GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\n\r\n",
+            "400 Bad Request",
+            "`Sec-WebSocket-Key` header is missing",
+        ),
+        (
+            b"\x16\x03\x01\x02\x00\x01\x00\x01\xfc\x03\x03",
+            "400 Bad Request",
+            "not an HTTP request",
+        ),
+    ];
+    for (request, status, reason) in cases {
+        let response = plain_http(&server, request);
+        assert!(
+            response.starts_with(&format!("HTTP/1.1 {status}")),
+            "{response}"
+        );
+        assert!(response.contains(reason), "{response}");
+    }
+    // Still serving websocket clients.
+    let (mut ws, _) = client(&server);
+    let reply = ask(&mut ws, &map(aloha_observation(32, 32)));
+    assert_eq!(array(field(&reply, "actions")).shape, vec![HORIZON, 14]);
 }
 
 #[test]

@@ -25,7 +25,8 @@ pub trait TextTokenizer: Send + Sync + std::fmt::Debug {
         let mut ids = self.encode(text)?;
         if ids.len() > length {
             return Err(BackboneError::Invalid(format!(
-                "the instruction `{text}` has {} tokens, more than the model's {length} text positions",
+                "the instruction `{}` has {} tokens, more than the model's {length} text positions",
+                vlia_core::excerpt::excerpt(text),
                 ids.len()
             )));
         }
@@ -97,10 +98,12 @@ impl HfTokenizer {
 
 impl TextTokenizer for HfTokenizer {
     fn encode(&self, text: &str) -> Result<Vec<u32>> {
-        let encoding = self
-            .inner
-            .encode(text, false)
-            .map_err(|e| BackboneError::Invalid(format!("cannot tokenize `{text}`: {e}")))?;
+        let encoding = self.inner.encode(text, false).map_err(|e| {
+            BackboneError::Invalid(format!(
+                "cannot tokenize `{}`: {e}",
+                vlia_core::excerpt::excerpt(text)
+            ))
+        })?;
         Ok(encoding.get_ids().to_vec())
     }
 

@@ -60,6 +60,11 @@ pub fn serving(
     let cot = options.cot.unwrap_or(config.model.cot);
     let policy = trained.policy(cot, options.seed);
     let size = config.image_size();
+    let intention_tokens = if cot {
+        setup.builder.head.tokens_per_intention()
+    } else {
+        0
+    };
     let spec = ServeSpec {
         image_size: ImageSize::new(size, size)?,
         image_key: options
@@ -78,15 +83,12 @@ pub fn serving(
             })
             .collect(),
         default_embodiment: setup.robot.name().to_string(),
+        steerable: intention_tokens > 0,
     };
     let info = ServeInfo {
         horizon: config.model.horizon,
         cot,
-        intention_tokens: if cot {
-            setup.builder.head.tokens_per_intention()
-        } else {
-            0
-        },
+        intention_tokens,
         checkpoint: label.to_string(),
         seed: options.seed,
     };

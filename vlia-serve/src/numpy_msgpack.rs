@@ -70,12 +70,18 @@ impl NdArray {
             _ => return Err("an ndarray without `data` bytes".into()),
         };
         let array = NdArray { dtype, shape, data };
-        let expected = array.len() * array.item_size()?;
-        if array.data.len() != expected {
+        // In checked arithmetic: a shape whose byte count wraps around could otherwise
+        // match a few bytes of data.
+        let expected = array
+            .shape
+            .iter()
+            .try_fold(array.item_size()?, |bytes, &d| bytes.checked_mul(d));
+        if expected != Some(array.data.len()) {
             return Err(format!(
-                "an ndarray of dtype {} and shape {:?} needs {expected} bytes, got {}",
+                "an ndarray of dtype {} and shape {:?} needs {} bytes, got {}",
                 array.dtype,
                 array.shape,
+                expected.map_or("more than 2^64".to_string(), |b| b.to_string()),
                 array.data.len()
             ));
         }
@@ -234,6 +240,18 @@ mod tests {
         let err = NdArray::from_value(&short).unwrap_err();
         assert!(err.contains("needs 16 bytes, got 12"), "{err}");
         assert_eq!(NdArray::from_value(&Value::from(3)).unwrap(), None);
+    }
+
+    /// `[2^62 + 14]` float32 values need 2^64 + 56 bytes, which wraps to 56 = 14 floats in
+    /// unchecked arithmetic: refused, not read as a 14-value state.
+    #[test]
+    fn a_shape_whose_byte_count_wraps_is_refused() {
+        let mut array = NdArray::from_f32(vec![14], &[0.5; 14]).to_value();
+        if let Value::Map(m) = &mut array {
+            m[3].1 = Value::Array(vec![Value::from((1u64 << 62) + 14)]);
+        }
+        let err = NdArray::from_value(&array).unwrap_err();
+        assert!(err.contains("more than 2^64"), "{err}");
     }
 
     #[test]

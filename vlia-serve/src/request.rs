@@ -5,6 +5,7 @@
 //! gaze camera's image to steer with).
 
 use rmpv::Value;
+use vlia_core::excerpt::excerpt;
 use vlia_core::sample::Views;
 use vlia_core::{GazePoint, Image, ImageSize, Observation};
 
@@ -31,6 +32,10 @@ pub struct ServeSpec {
     pub embodiments: Vec<ServedEmbodiment>,
     /// Used when a request names none.
     pub default_embodiment: String,
+    /// Whether a request's `gaze` can steer: the served model predicts intention tokens
+    /// before acting (CoT on, an intention head). Otherwise a `gaze` is refused rather
+    /// than ignored.
+    pub steerable: bool,
 }
 
 /// A checked request: the observation in the request's own pixels.
@@ -56,7 +61,8 @@ pub fn parse(value: &Value, spec: &ServeSpec) -> Result<Request, String> {
         .find(|e| e.name == embodiment)
         .ok_or_else(|| {
             format!(
-                "unknown embodiment `{embodiment}`; this checkpoint serves: {}",
+                "unknown embodiment `{}`; this checkpoint serves: {}",
+                excerpt(&embodiment),
                 spec.embodiments
                     .iter()
                     .map(|e| e.name.as_str())
@@ -79,7 +85,7 @@ pub fn parse(value: &Value, spec: &ServeSpec) -> Result<Request, String> {
         format!(
             "missing image `images/{}` (the gaze camera; `vlia serve --image-key` names another); the request has: {}",
             spec.image_key,
-            sent.join(", ")
+            excerpt(&sent.join(", "))
         )
     })?;
     let mut views = Views::new();
@@ -95,6 +101,9 @@ pub fn parse(value: &Value, spec: &ServeSpec) -> Result<Request, String> {
     };
     let intention = match get(map, "gaze") {
         None | Some(Value::Nil) => None,
+        Some(_) if !spec.steerable => {
+            return Err("`gaze` steers the intention the model acts on, and this server predicts none (CoT off, or a model without an intention head): drop `gaze`, or serve a CoT model with `--cot true`".into());
+        }
         Some(v) => Some(read_gaze(v, image.size())?),
     };
     Ok(Request {
@@ -240,6 +249,7 @@ mod tests {
                 action_dim: 14,
             }],
             default_embodiment: "aloha".into(),
+            steerable: true,
         }
     }
 
@@ -298,6 +308,58 @@ mod tests {
         let a = request(NdArray::from_u8(vec![h, w, 3], hwc));
         let b = request(NdArray::from_u8(vec![3, h, w], chw));
         assert_eq!(a.observation.image, b.observation.image);
+    }
+
+    /// A server whose model predicts no intention refuses a steering `gaze` instead of
+    /// acting without it; a steerable one takes it.
+    #[test]
+    fn a_gaze_is_refused_where_it_could_not_steer() {
+        let value = Value::Map(vec![
+            (
+                Value::from("images"),
+                Value::Map(vec![(
+                    Value::from("cam_high"),
+                    NdArray::from_u8(vec![5, 5, 3], vec![0; 75]).to_value(),
+                )]),
+            ),
+            (
+                Value::from("state"),
+                NdArray::from_f32(vec![14], &[0.0; 14]).to_value(),
+            ),
+            (Value::from("prompt"), Value::from("lift the cube")),
+            (
+                Value::from("gaze"),
+                Value::Array(vec![Value::from(2.0), Value::from(3.0)]),
+            ),
+        ]);
+        let mut no_cot = spec(5);
+        no_cot.steerable = false;
+        let err = parse(&value, &no_cot).unwrap_err();
+        assert!(
+            err.contains("`gaze`") && err.contains("--cot true"),
+            "{err}"
+        );
+        let steered = parse(&value, &spec(5)).unwrap();
+        assert_eq!(
+            steered.observation.intention,
+            Some(GazePoint::new(2.0, 3.0))
+        );
+    }
+
+    /// A long `embodiment` is quoted by its start and length, not echoed whole.
+    #[test]
+    fn a_megabyte_name_is_not_echoed_whole() {
+        let name = "a".repeat(1 << 20);
+        let value = Value::Map(vec![(
+            Value::from("embodiment"),
+            Value::from(name.as_str()),
+        )]);
+        let err = parse(&value, &spec(5)).unwrap_err();
+        assert!(
+            err.contains("(1048576 bytes)") && err.len() < 400,
+            "{}",
+            err.len()
+        );
     }
 
     /// A CHW shape whose product overflows, over a few bytes: an error naming the shape,

@@ -2,7 +2,9 @@
 //!
 //! Each connection gets the metadata frame, then answers one reply per request frame.
 //! A bad request gets its reason as a text frame and a close with code 1011 (openpi's
-//! server does the same); the other connections go on. Inference runs on one thread
+//! server does the same), a frame over [`MAX_REQUEST_BYTES`] the same with 1009; the
+//! other connections go on. Plain HTTP gets an HTTP answer: 200 on `GET /healthz`, 426
+//! or 400 with the reason otherwise. Inference runs on one thread
 //! that owns the model, so concurrent clients are served one request at a time in
 //! arrival order, each with its own answer.
 
@@ -14,15 +16,20 @@ use futures_util::{SinkExt, StreamExt};
 use rmpv::Value;
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{mpsc, oneshot};
-use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::protocol::CloseFrame;
+use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+use tokio_tungstenite::tungstenite::{Error as WsError, Message};
 use vlia_core::Observation;
 use vlia_heads::policy::{PolicyAnswer, VliaPolicy};
 
 use super::numpy_msgpack::{NdArray, decode, encode};
 use super::request::{Request, ServeSpec, parse};
 use vlia_train::error::{Result, RunError};
+
+/// The largest request frame (and message) a client may send: four 1080p cameras fit
+/// with room to spare (4 x 1920 x 1080 x 3 bytes = 24.9 MB).
+pub const MAX_REQUEST_BYTES: usize = 64 << 20;
 
 /// What the server tells each client on connect (besides the spec).
 #[derive(Clone, Debug)]
@@ -171,10 +178,13 @@ async fn accept_loop(listener: TcpListener, shared: Arc<Shared>) {
     }
 }
 
-/// Answers `GET /healthz` with 200 OK (true), or leaves the stream untouched for the
-/// websocket handshake. tungstenite refuses to send a success response to a request
-/// that is not an upgrade, so the request head is peeked here and parsed by `httparse`.
-async fn answer_health_check(stream: &mut TcpStream) -> bool {
+/// Answers plain HTTP itself (true): `GET /healthz` with 200 OK, any other request that
+/// is not a well-formed websocket upgrade with 426 or 400 and the reason; or leaves the
+/// stream untouched for the websocket handshake (false). tungstenite answers neither
+/// (it refuses to send a success response to a request that is not an upgrade, and
+/// closes a bad handshake without a response), so the request head is peeked here and
+/// parsed by `httparse`.
+async fn answer_plain_http(stream: &mut TcpStream) -> bool {
     use tokio::io::AsyncWriteExt;
     let mut buf = [0u8; 4096];
     let mut seen = 0;
@@ -191,34 +201,91 @@ async fn answer_health_check(stream: &mut TcpStream) -> bool {
         let mut request = httparse::Request::new(&mut headers);
         match request.parse(&buf[..n]) {
             Ok(httparse::Status::Complete(_)) => {
-                let upgrade = request
-                    .headers
-                    .iter()
-                    .any(|h| h.name.eq_ignore_ascii_case("upgrade"));
-                if request.path == Some("/healthz") && !upgrade {
-                    let _ = stream
-                        .write_all(
-                            b"HTTP/1.1 200 OK\r\nContent-Type: text/plain\r\nContent-Length: 3\r\nConnection: close\r\n\r\nOK\n",
-                        )
-                        .await;
-                    let _ = stream.shutdown().await;
-                    return true;
-                }
-                return false;
+                let Some((status, body)) = plain_http_answer(&request) else {
+                    return false;
+                };
+                let head = format!(
+                    "HTTP/1.1 {status}\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+                    body.len() + 1
+                );
+                let _ = stream.write_all(head.as_bytes()).await;
+                let _ = stream.write_all(format!("{body}\n").as_bytes()).await;
+                let _ = stream.shutdown().await;
+                return true;
             }
             Ok(httparse::Status::Partial) if n < buf.len() => continue,
-            _ => return false,
+            Ok(httparse::Status::Partial) => return false,
+            Err(e) => {
+                let body = format!(
+                    "vlia serve: not an HTTP request ({e}); this is a websocket policy server (openpi's protocol)"
+                );
+                let head = format!(
+                    "HTTP/1.1 400 Bad Request\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+                    body.len() + 1
+                );
+                let _ = stream.write_all(head.as_bytes()).await;
+                let _ = stream.write_all(format!("{body}\n").as_bytes()).await;
+                let _ = stream.shutdown().await;
+                return true;
+            }
         }
     }
     false
 }
 
+/// The status line and body for a request head that is not a websocket handshake the
+/// server can accept; `None` for one it can.
+fn plain_http_answer(request: &httparse::Request) -> Option<(&'static str, String)> {
+    let header = |name: &str| {
+        request
+            .headers
+            .iter()
+            .find(|h| h.name.eq_ignore_ascii_case(name))
+            .map(|h| String::from_utf8_lossy(h.value).trim().to_ascii_lowercase())
+    };
+    let upgrade = header("upgrade");
+    if upgrade.is_none() {
+        if request.path == Some("/healthz") {
+            return Some(("200 OK", "OK".into()));
+        }
+        return Some((
+            "426 Upgrade Required",
+            "vlia serve: this is a websocket policy server (openpi's protocol): connect with a websocket client such as openpi-client's WebsocketClientPolicy; GET /healthz answers 200 while it is up".into(),
+        ));
+    }
+    let problem = if request.method != Some("GET") {
+        Some(format!(
+            "a websocket handshake is a GET request, not {}",
+            request.method.unwrap_or("?")
+        ))
+    } else if upgrade.as_deref() != Some("websocket") {
+        Some("the `Upgrade` header must be `websocket`".into())
+    } else if !header("connection").is_some_and(|c| c.split(',').any(|t| t.trim() == "upgrade")) {
+        Some("the `Connection` header must include `Upgrade`".into())
+    } else if header("sec-websocket-key").is_none() {
+        Some("the `Sec-WebSocket-Key` header is missing".into())
+    } else if header("sec-websocket-version").as_deref() != Some("13") {
+        Some("`Sec-WebSocket-Version` must be 13".into())
+    } else {
+        None
+    };
+    problem.map(|p| {
+        (
+            "400 Bad Request",
+            format!("vlia serve: bad websocket handshake: {p}"),
+        )
+    })
+}
+
 async fn connection(mut stream: TcpStream, shared: Arc<Shared>) -> std::result::Result<(), ()> {
     let _ = stream.set_nodelay(true);
-    if answer_health_check(&mut stream).await {
+    if answer_plain_http(&mut stream).await {
         return Ok(());
     }
-    let ws = tokio_tungstenite::accept_async(stream)
+    let config = WebSocketConfig::default()
+        .max_message_size(Some(MAX_REQUEST_BYTES))
+        .max_frame_size(Some(MAX_REQUEST_BYTES));
+    let ws = tokio_tungstenite::accept_async_with_config(stream, Some(config))
         .await
         .map_err(|_| ())?;
     let (mut tx, mut rx) = ws.split();
@@ -233,7 +300,19 @@ async fn connection(mut stream: TcpStream, shared: Arc<Shared>) -> std::result::
             Ok(Message::Text(_)) => {
                 return refuse(
                     &mut tx,
+                    CloseCode::Error,
                     "requests must be binary msgpack frames, got text".into(),
+                )
+                .await;
+            }
+            Err(WsError::Capacity(e)) => {
+                return refuse(
+                    &mut tx,
+                    CloseCode::Size,
+                    format!(
+                        "the request is larger than the server's limit of {} MiB per frame ({e})",
+                        MAX_REQUEST_BYTES >> 20
+                    ),
                 )
                 .await;
             }
@@ -245,15 +324,16 @@ async fn connection(mut stream: TcpStream, shared: Arc<Shared>) -> std::result::
                 .send(Message::Binary(reply.into()))
                 .await
                 .map_err(|_| ())?,
-            Err(reason) => return refuse(&mut tx, reason).await,
+            Err(reason) => return refuse(&mut tx, CloseCode::Error, reason).await,
         }
         prev_total_ms = Some(started.elapsed().as_secs_f64() * 1e3);
     }
     Ok(())
 }
 
-/// openpi's error behaviour: the reason as a text frame, then close with 1011.
-async fn refuse<S>(tx: &mut S, reason: String) -> std::result::Result<(), ()>
+/// openpi's error behaviour: the reason as a text frame, then close with `code` (1011
+/// for a bad request, 1009 for one too large).
+async fn refuse<S>(tx: &mut S, code: CloseCode, reason: String) -> std::result::Result<(), ()>
 where
     S: SinkExt<Message> + Unpin,
 {
@@ -262,7 +342,7 @@ where
         .await;
     let _ = tx
         .send(Message::Close(Some(CloseFrame {
-            code: CloseCode::Error,
+            code,
             reason: "bad request; the reason is in the previous frame".into(),
         })))
         .await;
@@ -291,6 +371,16 @@ async fn answer(
     let infer_ms = infer_started.elapsed().as_secs_f64() * 1e3;
 
     let actions = &answer.output.actions;
+    // A finite input far outside the training data (a state of 1e38) can overflow the
+    // model: such actions are refused, never sent to a robot.
+    for (t, step) in actions.iter().enumerate() {
+        if let Some(d) = step.iter().position(|v| !v.is_finite()) {
+            return Err(format!(
+                "the model's action {t} holds {} at dimension {d}: the request's state or images are likely far outside what the model was trained on; nothing was sent",
+                step[d]
+            ));
+        }
+    }
     let dims = actions.first().map_or(0, Vec::len);
     let flat: Vec<f32> = actions.iter().flatten().copied().collect();
     let mut reply = vec![

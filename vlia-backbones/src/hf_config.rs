@@ -36,6 +36,8 @@ struct RawText {
     rope_theta: Option<f64>,
     rope_parameters: Option<RawRope>,
     hidden_activation: Option<String>,
+    #[serde(default = "default_max_positions")]
+    max_position_embeddings: usize,
 }
 
 #[derive(Debug, Deserialize)]
@@ -69,6 +71,107 @@ fn default_eps() -> f64 {
 fn default_image_size() -> usize {
     224
 }
+fn default_max_positions() -> usize {
+    8192
+}
+
+/// The largest width, depth, head count or vocabulary a `config.json` may state: about
+/// 16x the largest PaliGemma and Gemma configs (width 2,304-4,096, 27-46 blocks, 257,216
+/// tokens, 448x448 pixels); past them a value is a typo that would allocate terabytes.
+const MAX_WIDTH: usize = 1 << 16;
+const MAX_DEPTH: usize = 1024;
+const MAX_HEADS: usize = 1024;
+const MAX_VOCAB: usize = 1 << 22;
+const MAX_IMAGE_SIDE: usize = 8192;
+const MAX_POSITIONS: usize = 1 << 20;
+
+/// Every size the modules divide by or allocate from, named by its `config.json` key:
+/// zero or past its limit, heads that do not split the width, patches that do not fit
+/// the image, epsilons and RoPE bases that are not positive and finite.
+fn size_problems(t: &RawText, v: &RawVision, rope_base: f64) -> Vec<String> {
+    let mut problems = Vec::new();
+    let mut bounded = |key: &str, value: usize, max: usize| {
+        if value == 0 || value > max {
+            problems.push(format!("{key} = {value} (must be 1..={max})"));
+        }
+    };
+    bounded("text_config.hidden_size", t.hidden_size, MAX_WIDTH);
+    bounded(
+        "text_config.intermediate_size",
+        t.intermediate_size,
+        4 * MAX_WIDTH,
+    );
+    bounded(
+        "text_config.num_hidden_layers",
+        t.num_hidden_layers,
+        MAX_DEPTH,
+    );
+    bounded(
+        "text_config.num_attention_heads",
+        t.num_attention_heads,
+        MAX_HEADS,
+    );
+    bounded(
+        "text_config.num_key_value_heads",
+        t.num_key_value_heads,
+        MAX_HEADS,
+    );
+    bounded("text_config.head_dim", t.head_dim, MAX_WIDTH);
+    bounded("text_config.vocab_size", t.vocab_size, MAX_VOCAB);
+    bounded(
+        "text_config.max_position_embeddings",
+        t.max_position_embeddings,
+        MAX_POSITIONS,
+    );
+    bounded("vision_config.hidden_size", v.hidden_size, MAX_WIDTH);
+    bounded(
+        "vision_config.intermediate_size",
+        v.intermediate_size,
+        4 * MAX_WIDTH,
+    );
+    bounded(
+        "vision_config.num_hidden_layers",
+        v.num_hidden_layers,
+        MAX_DEPTH,
+    );
+    bounded(
+        "vision_config.num_attention_heads",
+        v.num_attention_heads,
+        MAX_HEADS,
+    );
+    bounded("vision_config.image_size", v.image_size, MAX_IMAGE_SIDE);
+    bounded("vision_config.patch_size", v.patch_size, MAX_IMAGE_SIDE);
+    if v.num_attention_heads > 0 && !v.hidden_size.is_multiple_of(v.num_attention_heads) {
+        problems.push(format!(
+            "vision_config.hidden_size = {} is not a multiple of vision_config.num_attention_heads = {}",
+            v.hidden_size, v.num_attention_heads
+        ));
+    }
+    if v.patch_size > 0
+        && (v.patch_size > v.image_size || !v.image_size.is_multiple_of(v.patch_size))
+    {
+        problems.push(format!(
+            "vision_config.image_size = {} is not a multiple of vision_config.patch_size = {}",
+            v.image_size, v.patch_size
+        ));
+    }
+    if t.num_key_value_heads > 0 && !t.num_attention_heads.is_multiple_of(t.num_key_value_heads) {
+        problems.push(
+            "text_config.num_attention_heads must be a multiple of text_config.num_key_value_heads"
+                .into(),
+        );
+    }
+    for (key, value) in [
+        ("text_config.rms_norm_eps", t.rms_norm_eps),
+        ("vision_config.layer_norm_eps", v.layer_norm_eps),
+        ("text_config.rope_theta", rope_base),
+    ] {
+        if !(value.is_finite() && value > 0.0) {
+            problems.push(format!("{key} = {value} (must be positive and finite)"));
+        }
+    }
+    problems
+}
 
 /// Architecture and special tokens of a checkpoint.
 #[derive(Clone, Debug, PartialEq)]
@@ -76,6 +179,8 @@ pub struct HfPaliGemmaConfig {
     pub model: PaliGemmaConfig,
     /// The id HF puts at image positions of `input_ids`.
     pub image_token_index: i64,
+    /// `text_config.max_position_embeddings`: the longest sequence the checkpoint takes.
+    pub max_positions: usize,
 }
 
 /// Reads `config.json`.
@@ -119,14 +224,6 @@ pub fn read_hf_config(path: &Path) -> Result<HfPaliGemmaConfig> {
     {
         return Err(bad(format!("rope_type `{kind}` is not supported")));
     }
-    if !t
-        .num_attention_heads
-        .is_multiple_of(t.num_key_value_heads.max(1))
-    {
-        return Err(bad(
-            "num_attention_heads must be a multiple of num_key_value_heads".into(),
-        ));
-    }
     let rope_base = t
         .rope_parameters
         .as_ref()
@@ -134,6 +231,13 @@ pub fn read_hf_config(path: &Path) -> Result<HfPaliGemmaConfig> {
         .or(t.rope_theta)
         .unwrap_or(10000.0);
     let v = &raw.vision_config;
+    let problems = size_problems(t, v, rope_base);
+    if !problems.is_empty() {
+        return Err(bad(format!(
+            "an architecture VLIA cannot build: {}",
+            problems.join("; ")
+        )));
+    }
     let model = PaliGemmaConfig {
         vision: SiglipConfig::new(
             v.image_size,
@@ -163,5 +267,6 @@ pub fn read_hf_config(path: &Path) -> Result<HfPaliGemmaConfig> {
     Ok(HfPaliGemmaConfig {
         model,
         image_token_index,
+        max_positions: t.max_position_embeddings,
     })
 }

@@ -124,7 +124,23 @@ impl WeightSource {
             return None;
         }
         match self.checkpoint.read_f32(&original)? {
-            Ok(data) => Some(Tensor::<D>::from_data(data, &self.device)),
+            Ok(data) => {
+                // A NaN weight would only show as a NaN loss many steps later.
+                let bad = data
+                    .as_slice::<f32>()
+                    .ok()
+                    .and_then(|v| v.iter().position(|x| !x.is_finite()));
+                if let Some(i) = bad {
+                    self.read_error = Some(BackboneError::BadFile {
+                        path: self.checkpoint.path().to_path_buf(),
+                        message: format!(
+                            "`{original}` holds a NaN or infinite value (element {i}): the checkpoint is damaged"
+                        ),
+                    });
+                    return None;
+                }
+                Some(Tensor::<D>::from_data(data, &self.device))
+            }
             Err(e) => {
                 self.read_error = Some(e);
                 None
@@ -307,6 +323,13 @@ pub fn load_hf_paligemma_into(
     dir: &Path,
     device: &Device,
 ) -> Result<PaliGemma> {
+    load_paligemma_into(model, open_hf_paligemma_for(sizes, dir)?, device)
+}
+
+/// Opens the Hugging Face PaliGemma folder `dir` for a model of `sizes`: its
+/// `config.json` must describe those sizes and its weight files' headers must read. Cheap
+/// (no tensor is read), so a run can check its starting point before any work.
+pub fn open_hf_paligemma_for(sizes: &PaliGemmaConfig, dir: &Path) -> Result<SafetensorsCheckpoint> {
     let config_path = dir.join("config.json");
     let config = read_hf_config(&config_path)?;
     let differences = differences(&config.model, sizes);
@@ -320,7 +343,7 @@ pub fn load_hf_paligemma_into(
             ),
         });
     }
-    load_paligemma_into(model, SafetensorsCheckpoint::open_dir(dir)?, device)
+    SafetensorsCheckpoint::open_dir(dir)
 }
 
 /// Loads a checkpoint folder as Hugging Face writes it: `config.json` with

@@ -6,16 +6,19 @@ use std::path::Path;
 use burn::prelude::*;
 
 use crate::error::{BackboneError, Result};
+use crate::hf_config::HfPaliGemmaConfig;
 use crate::hf_import::load_hf_paligemma;
 use crate::mask::positions;
 use crate::paligemma::PaliGemma;
 
 /// Logits `[B, S, vocab]` for `pixel_values` `[B, 3, H, W]` (already in [-1, 1]) and
-/// `input_ids` `[B, S]` whose image positions hold `image_token_index`. As HF does without
-/// `token_type_ids`, the whole input is one bidirectional prefix.
+/// `input_ids` `[B, S]` whose image positions hold the config's `image_token_index`, at
+/// most `max_position_embeddings` long. As HF does without `token_type_ids`, the whole
+/// input is one bidirectional prefix. Non-finite logits (from non-finite weights) are an
+/// error.
 pub fn paligemma_logits(
     model: &PaliGemma,
-    image_token_index: i64,
+    config: &HfPaliGemmaConfig,
     pixel_values: Tensor<4>,
     input_ids: Tensor<2, Int>,
 ) -> Result<Tensor<3>> {
@@ -27,6 +30,13 @@ pub fn paligemma_logits(
             "input_ids of shape [{b}, {s}] for {pixel_batch} images: give one non-empty id row per image"
         )));
     }
+    if s > config.max_positions {
+        return Err(BackboneError::Invalid(format!(
+            "input_ids rows of {s} tokens; the checkpoint takes at most max_position_embeddings = {}",
+            config.max_positions
+        )));
+    }
+    let image_token_index = config.image_token_index;
     let device = input_ids.device();
     let ids: Vec<i64> = input_ids
         .to_data()
@@ -73,7 +83,14 @@ pub fn paligemma_logits(
         .repeat_dim(2, width);
     let embeds = all.gather(1, index);
     let (hidden, _) = model.decode(embeds, positions(b, 0, s, &device), None, None);
-    Ok(model.decoder.logits(hidden))
+    let logits = model.decoder.logits(hidden);
+    if !logits.clone().is_finite().all().into_scalar::<bool>() {
+        return Err(BackboneError::Invalid(
+            "the logits hold NaN or infinite values: the checkpoint's weights are not all finite"
+                .into(),
+        ));
+    }
+    Ok(logits)
 }
 
 /// Loads `checkpoint_dir` and computes [`paligemma_logits`].
@@ -83,5 +100,5 @@ pub fn hf_logits(
     input_ids: Tensor<2, Int>,
 ) -> Result<Tensor<3>> {
     let (model, config) = load_hf_paligemma(checkpoint_dir, &pixel_values.device())?;
-    paligemma_logits(&model, config.image_token_index, pixel_values, input_ids)
+    paligemma_logits(&model, &config, pixel_values, input_ids)
 }

@@ -154,6 +154,14 @@ impl Siglip {
                 "pixel_values hold NaN or infinite values".into(),
             ));
         }
+        // SigLIP reads (x / 255 - 0.5) / 0.5; 0-255 pixels would run and give other
+        // logits without a word.
+        let largest = pixels.clone().abs().max().into_scalar::<f32>();
+        if largest > 1.0 + 1e-4 {
+            return Err(crate::error::BackboneError::Invalid(format!(
+                "pixel_values reach {largest}; SigLIP takes pixels scaled to [-1, 1] ((x / 255 - 0.5) / 0.5)"
+            )));
+        }
         Ok(())
     }
 

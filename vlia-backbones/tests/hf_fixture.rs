@@ -127,7 +127,7 @@ fn a_vlm_of_other_sizes_is_refused_with_each_difference_named() {
     )
     .unwrap();
     let (pixels, ids) = inputs(&device);
-    let got: Vec<f32> = paligemma_logits(&model, config.image_token_index, pixels, ids)
+    let got: Vec<f32> = paligemma_logits(&model, &config, pixels, ids)
         .unwrap()
         .into_data()
         .try_to_vec()
@@ -156,16 +156,11 @@ fn every_key_layout_loads_to_the_same_logits() {
     };
     let (pixels, ids) = inputs(&device);
     let (reference, config) = load_hf_paligemma(&fixture(), &device).unwrap();
-    let expected: Vec<f32> = paligemma_logits(
-        &reference,
-        config.image_token_index,
-        pixels.clone(),
-        ids.clone(),
-    )
-    .unwrap()
-    .into_data()
-    .try_to_vec()
-    .unwrap();
+    let expected: Vec<f32> = paligemma_logits(&reference, &config, pixels.clone(), ids.clone())
+        .unwrap()
+        .into_data()
+        .try_to_vec()
+        .unwrap();
     for (name, rename) in [
         ("google", &google as &dyn Fn(&str) -> String),
         ("in_memory", &in_memory),
@@ -258,7 +253,7 @@ fn inputs_the_model_cannot_read_are_refused_before_it_runs() {
     let [b, _, side, _] = pixels.dims();
     let (model, config) = load_hf_paligemma(&fixture(), &device).unwrap();
     let run = |pixels: Tensor<4>, ids: Tensor<2, Int>| {
-        paligemma_logits(&model, config.image_token_index, pixels, ids)
+        paligemma_logits(&model, &config, pixels, ids)
             .err()
             .map(|e| e.to_string())
     };
@@ -286,6 +281,17 @@ fn inputs_the_model_cannot_read_are_refused_before_it_runs() {
             ids.clone(),
             "NaN",
         ),
+        // 0-255 pixels instead of [-1, 1].
+        (
+            pixels.clone().add_scalar(1.0).mul_scalar(127.5),
+            ids.clone(),
+            "scaled to [-1, 1]",
+        ),
+        (
+            pixels.clone(),
+            Tensor::<2, Int>::zeros([b, config.max_positions + 1], &device),
+            "max_position_embeddings",
+        ),
     ];
     for (i, (p, t, expected)) in cases.into_iter().enumerate() {
         let shape = p.dims();
@@ -296,4 +302,34 @@ fn inputs_the_model_cannot_read_are_refused_before_it_runs() {
         run(pixels, ids).is_none(),
         "the fixture's own inputs still run"
     );
+}
+
+/// Sizes a config.json states that the modules would divide by, allocate from or scale
+/// with: every problem named by its key in one error, before any weight is read.
+#[test]
+fn an_architecture_that_cannot_be_built_is_refused_naming_each_key() {
+    let text = std::fs::read_to_string(fixture().join("config.json")).unwrap();
+    let mut config: serde_json::Value = serde_json::from_str(&text).unwrap();
+    config["vision_config"]["patch_size"] = 0.into();
+    config["vision_config"]["num_attention_heads"] = 0.into();
+    config["text_config"]["rms_norm_eps"] = (-1.0).into();
+    config["text_config"]["rope_parameters"]["rope_theta"] = 0.0.into();
+    config["text_config"]["vocab_size"] = 1_000_000_000_000u64.into();
+    let dir = std::env::temp_dir().join(format!("vlia-hf-sizes-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("config.json");
+    std::fs::write(&path, config.to_string()).unwrap();
+    let err = vlia_backbones::hf_config::read_hf_config(&path)
+        .unwrap_err()
+        .to_string();
+    for key in [
+        "vision_config.patch_size = 0",
+        "vision_config.num_attention_heads = 0",
+        "text_config.rms_norm_eps = -1",
+        "text_config.rope_theta = 0",
+        "text_config.vocab_size = 1000000000000",
+    ] {
+        assert!(err.contains(key), "`{key}` not in: {err}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -164,3 +164,26 @@ fn a_folder_without_info_is_not_a_dataset() {
     let e = open_err(&config(dir.path()), ALOHA);
     assert_mentions(&e, &["meta/info.json", "not a LeRobot dataset"]);
 }
+
+#[test]
+fn a_task_count_that_disagrees_with_the_tasks_is_refused() {
+    let (_dir, root) = copy_of("images_v30");
+    edit_info(&root, |i| i["total_tasks"] = 7.into());
+    let e = open_err(&config(&root), ALOHA);
+    assert_mentions(&e, &["total_tasks", "says 7 tasks"]);
+}
+
+#[test]
+fn a_camera_side_past_any_camera_is_refused_not_wrapped() {
+    let (_dir, root) = copy_of("images_v30");
+    // 2^32 + 64: as a u32 it would wrap to 64.
+    edit_info(&root, |i| {
+        let shape = &mut i["features"]["observation.images.head"]["shape"];
+        shape[0] = 4_294_967_360u64.into();
+    });
+    let e = open_err(&config(&root), ALOHA);
+    assert_mentions(
+        &e,
+        &["features.observation.images.head.shape", "4294967360"],
+    );
+}

@@ -59,18 +59,23 @@ fn rename(key: &str) -> Option<String> {
     }
 }
 
-/// `model` with its VLM, expert blocks and time MLP from the pi0 checkpoint at `path`
-/// (a `pretrained_model` folder or its `model.safetensors`), and the keys left out.
-/// The model must have pi0's sizes; every missing, unexpected or mis-shaped key is
-/// reported together.
-pub fn load_pi0_into(mut model: Vlia, path: &Path, device: &Device) -> Result<(Vlia, Vec<String>)> {
+/// Opens the LeRobot pi0 checkpoint at `path` (its folder or its `model.safetensors`),
+/// reading the header only: cheap enough to check a run's starting point up front.
+pub fn open_pi0(path: &Path) -> Result<SafetensorsCheckpoint> {
     let file = if path.is_dir() {
         path.join(SINGLE_FILE)
     } else {
         path.to_path_buf()
     };
-    let mut weights =
-        WeightSource::renamed(SafetensorsCheckpoint::open_file(&file)?, device, rename)?;
+    Ok(SafetensorsCheckpoint::open_file(&file)?)
+}
+
+/// `model` with its VLM, expert blocks and time MLP from the pi0 checkpoint at `path`
+/// (a `pretrained_model` folder or its `model.safetensors`), and the keys left out.
+/// The model must have pi0's sizes; every missing, unexpected or mis-shaped key is
+/// reported together.
+pub fn load_pi0_into(mut model: Vlia, path: &Path, device: &Device) -> Result<(Vlia, Vec<String>)> {
+    let mut weights = WeightSource::renamed(open_pi0(path)?, device, rename)?;
     weights.load_paligemma(&mut model.vlm);
     for (i, layer) in model.expert.layers.iter_mut().enumerate() {
         weights.gemma_block(

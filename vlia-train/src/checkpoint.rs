@@ -353,6 +353,15 @@ pub fn load(path: &Path, fresh: Vlia) -> Result<Checkpoint> {
         path,
     )?;
     let has_ema = file.names().iter().any(|n| n.starts_with("ema."));
+    if let (Some(decay), false) = (meta.config.train.ema_decay, has_ema) {
+        // Evaluating or resuming on the raw weights instead would change results silently.
+        return Err(RunError::file(
+            path,
+            format!(
+                "the run kept EMA weights (train.ema_decay = {decay}) but the file holds none: it is damaged or was stripped"
+            ),
+        ));
+    }
     let mut ema = has_ema.then(|| fresh.clone());
     let mut model = fresh;
     apply_all(

@@ -28,6 +28,7 @@ use vlia_core::{
 use crate::error::{DataError, Result};
 use crate::lerobot::camera::decode_image;
 
+pub mod clip_arrays;
 #[cfg(feature = "hdf5")]
 mod reader;
 #[cfg(not(feature = "hdf5"))]
@@ -38,14 +39,26 @@ mod reader;
 /// none; EgoDex, its first source, is 30 Hz).
 pub const DEFAULT_CLIP_FPS: f64 = 30.0;
 
-/// One converted clip.
+/// One converted clip, at the training frame rate.
 #[derive(Debug, Clone)]
-struct Clip {
-    instruction: String,
-    jpegs: Vec<Vec<u8>>,
-    unified: Vec<UnifiedVector>,
-    hands: Vec<HandMask>,
-    gaze: Vec<GazeLabel>,
+pub struct Clip {
+    pub(crate) instruction: String,
+    pub(crate) jpegs: Vec<Vec<u8>>,
+    pub(crate) unified: Vec<UnifiedVector>,
+    pub(crate) hands: Vec<HandMask>,
+    pub(crate) gaze: Vec<GazeLabel>,
+}
+
+impl Clip {
+    /// Its frames.
+    pub fn len(&self) -> usize {
+        self.jpegs.len()
+    }
+
+    /// Whether it has no frames (never, for a converted clip).
+    pub fn is_empty(&self) -> bool {
+        self.jpegs.is_empty()
+    }
 }
 
 /// A folder of clips (or one clip file).

@@ -39,7 +39,18 @@ impl Camera {
         let info_path = dataset.root.join(INFO_PATH);
         let feature = dataset.info.feature(&dataset.root, key)?;
         let size = match feature.shape.as_slice() {
-            [h, w, 3] => ImageSize::new(*w as u32, *h as u32)?,
+            [h, w, 3] => {
+                let side = |v: usize| {
+                    u32::try_from(v).map_err(|_| {
+                        DataError::invalid(
+                            &info_path,
+                            format!("features.{key}.shape"),
+                            format!("a side of {v} pixels is past any camera's"),
+                        )
+                    })
+                };
+                ImageSize::new(side(*w)?, side(*h)?)?
+            }
             other => {
                 return Err(DataError::invalid(
                     &info_path,

@@ -31,6 +31,12 @@ pub struct EpisodeMeta {
     pub videos: BTreeMap<String, VideoSpan>,
 }
 
+/// (episode, frame) of row `row` of the frame tables, given the episodes in row order.
+pub fn locate_row(episodes: &[EpisodeMeta], row: usize) -> (usize, usize) {
+    let e = episodes.partition_point(|e| e.first_row + e.length <= row);
+    (e, row - episodes.get(e).map_or(0, |e| e.first_row))
+}
+
 /// An opened dataset. Frame columns are read on request with [`LeRobotDataset::column`].
 #[derive(Debug)]
 pub struct LeRobotDataset {
@@ -181,6 +187,26 @@ impl LeRobotDataset {
             }
             row += e.length;
         }
+        if row != frames {
+            return Err(DataError::invalid(
+                &self.root.join("meta"),
+                "episodes",
+                format!(
+                    "the episodes' lengths sum to {row} frames, the data files hold {frames}: the frames past the episodes would be dropped"
+                ),
+            ));
+        }
+        if self.info.total_tasks != self.tasks.len() {
+            return Err(DataError::invalid(
+                &self.info_path(),
+                "total_tasks",
+                format!(
+                    "says {} tasks, the task metadata lists {}",
+                    self.info.total_tasks,
+                    self.tasks.len()
+                ),
+            ));
+        }
         Ok(())
     }
 }
@@ -313,8 +339,14 @@ fn read_episodes_v30(root: &Path, info: &Info) -> Result<Vec<EpisodeMeta>> {
                     template,
                     &[
                         ("video_key", Arg::Text(key)),
-                        ("chunk_index", Arg::Int(chunk[r].max(0) as usize)),
-                        ("file_index", Arg::Int(file[r].max(0) as usize)),
+                        (
+                            "chunk_index",
+                            Arg::Int(non_negative(&path, r, "chunk_index", chunk[r])?),
+                        ),
+                        (
+                            "file_index",
+                            Arg::Int(non_negative(&path, r, "file_index", file[r])?),
+                        ),
                     ],
                     &root.join(INFO_PATH),
                 )?;
@@ -328,9 +360,30 @@ fn read_episodes_v30(root: &Path, info: &Info) -> Result<Vec<EpisodeMeta>> {
             }
         }
         for (r, spans) in spans.into_iter().enumerate() {
+            let count = |key: &str, value: i64| {
+                usize::try_from(value).map_err(|_| {
+                    DataError::invalid(
+                        &path,
+                        format!("row {r}"),
+                        format!("{key} is {value}; it must be a non-negative count"),
+                    )
+                })
+            };
+            for (key, at) in videos.iter().filter_map(|k| spans.get(k).map(|s| (k, s))) {
+                if !(at.from_timestamp.is_finite() && at.from_timestamp >= 0.0) {
+                    return Err(DataError::invalid(
+                        &path,
+                        format!("row {r}"),
+                        format!(
+                            "videos/{key}/from_timestamp is {}; it must be a finite time in seconds",
+                            at.from_timestamp
+                        ),
+                    ));
+                }
+            }
             episodes.push(EpisodeMeta {
-                index: index[r].max(0) as usize,
-                length: length[r].max(0) as usize,
+                index: count("episode_index", index[r])?,
+                length: count("length", length[r])?,
                 first_row: 0,
                 tasks: tasks[r].clone(),
                 videos: spans,
@@ -369,6 +422,17 @@ fn read_episodes_v21(root: &Path, info: &Info) -> Result<Vec<EpisodeMeta>> {
     episodes.sort_by_key(|e| e.index);
     check_episode_order(&path, &episodes)?;
     Ok(episodes)
+}
+
+/// An index column's value as a count, refused (never clamped) when negative.
+fn non_negative(path: &Path, row: usize, key: &str, value: i64) -> Result<usize> {
+    usize::try_from(value).map_err(|_| {
+        DataError::invalid(
+            path,
+            format!("row {row}"),
+            format!("{key} is {value}; it must be non-negative"),
+        )
+    })
 }
 
 /// Episodes must be numbered 0..n in order, as LeRobot indexes them by position.

@@ -12,7 +12,7 @@
 use std::sync::Arc;
 
 use vlia_core::action_chunk::ChunkSteps;
-use vlia_core::data_sources::{DatasetSourceConfig, GazeOrder};
+use vlia_core::data_sources::{DatasetSourceConfig, GazeConvention, GazeOrder};
 use vlia_core::sample_source::SampleSource;
 use vlia_core::{
     CoreError, Embodiment, GazeLabel, HandMask, Image, ImageSize, Sample, UnifiedVector,
@@ -78,7 +78,7 @@ impl LeRobotSource {
                     ),
                 ));
             }
-            dataset.column(|t| t.f32_vectors(key, want))
+            checked_vectors(&dataset, key, want)
         };
         let state = vector(&config.state_key, embodiment.state_dim())?;
         let action = vector(&config.action_key, embodiment.action_dim())?;
@@ -155,28 +155,14 @@ impl LeRobotSource {
         key: &str,
         config: &DatasetSourceConfig,
     ) -> Result<()> {
-        let convention = config.gaze_convention;
-        let stored = stored_gaze(dataset, key, config.gaze_order)?;
-        let [(x0, x1), (y0, y1)] = convention.range(self.image_size);
-        let mut labels = Vec::with_capacity(stored.len());
-        for (row, xy) in stored.into_iter().enumerate() {
-            let Some(xy) = xy else {
-                self.invalid_gaze_frames += 1;
-                labels.push(GazeLabel::MISSING);
-                continue;
-            };
-            if !(x0..=x1).contains(&xy[0]) || !(y0..=y1).contains(&xy[1]) {
-                return Err(self.row_error(
-                    row,
-                    format!(
-                        "gaze `{key}` = ({}, {}) is outside [{x0}, {x1}] x [{y0}, {y1}] of the `{}` convention: set data.sources.*.gaze_convention to how the dataset stores it",
-                        xy[0], xy[1], convention.as_str()
-                    ),
-                ));
-            }
-            let point = convention.to_pixels(xy, self.image_size)?;
-            labels.push(GazeLabel::valid(point));
-        }
+        let labels = gaze_labels(
+            dataset,
+            key,
+            config.gaze_convention,
+            config.gaze_order,
+            self.image_size,
+        )?;
+        self.invalid_gaze_frames = labels.iter().filter(|l| !l.valid).count();
         self.gaze = Some(labels);
         Ok(())
     }
@@ -206,10 +192,7 @@ impl LeRobotSource {
 
     /// The (episode, frame) of a global row.
     fn locate(&self, row: usize) -> (usize, usize) {
-        let e = self
-            .episodes
-            .partition_point(|e| e.first_row + e.length <= row);
-        (e, row - self.episodes.get(e).map_or(0, |e| e.first_row))
+        super::dataset::locate_row(&self.episodes, row)
     }
 
     fn row_error(&self, row: usize, message: String) -> DataError {
@@ -298,6 +281,73 @@ impl SampleSource for LeRobotSource {
             _ => false,
         }
     }
+}
+
+/// The rows of `width` values of feature `key`, flattened, each finite and within
+/// `vlia_core::error::MAX_ABS_VALUE` (a larger value is a unit error or a corrupt row that
+/// would swamp the statistics); a bad row is named by its episode and frame. Training
+/// and `vlia dataset info` read state and action through it.
+pub fn checked_vectors(dataset: &LeRobotDataset, key: &str, width: usize) -> Result<Vec<f32>> {
+    let values = dataset.column(|t| t.f32_vectors(key, width))?;
+    let bad = values
+        .chunks_exact(width.max(1))
+        .enumerate()
+        .find_map(|(row, v)| {
+            vlia_core::error::check_magnitude("the row", v)
+                .err()
+                .map(|e| (row, e))
+        });
+    match bad {
+        Some((row, e)) => {
+            let (episode, frame) = super::dataset::locate_row(&dataset.episodes, row);
+            Err(DataError::invalid(
+                &dataset.root.join("data"),
+                format!("episode {episode}, frame {frame}"),
+                format!("`{key}`: {e}"),
+            ))
+        }
+        None => Ok(values),
+    }
+}
+
+/// The gaze label of every frame in pixels of a `image_size` camera, as training reads
+/// it: [`GazeLabel::MISSING`] where the stored point is not usable ([`stored_gaze`]), an
+/// error naming the episode and frame where a usable one lies outside the convention's
+/// range (the convention is then not the dataset's).
+pub fn gaze_labels(
+    dataset: &LeRobotDataset,
+    key: &str,
+    convention: GazeConvention,
+    order: GazeOrder,
+    image_size: ImageSize,
+) -> Result<Vec<GazeLabel>> {
+    let stored = stored_gaze(dataset, key, order)?;
+    let [(x0, x1), (y0, y1)] = convention.range(image_size);
+    let mut labels = Vec::with_capacity(stored.len());
+    for (row, xy) in stored.into_iter().enumerate() {
+        let Some(xy) = xy else {
+            labels.push(GazeLabel::MISSING);
+            continue;
+        };
+        if !(x0..=x1).contains(&xy[0]) || !(y0..=y1).contains(&xy[1]) {
+            let e = dataset
+                .episodes
+                .partition_point(|e| e.first_row + e.length <= row);
+            let f = row - dataset.episodes.get(e).map_or(0, |e| e.first_row);
+            return Err(DataError::invalid(
+                &dataset.root.join("data"),
+                format!("episode {e}, frame {f}"),
+                format!(
+                    "gaze `{key}` = ({}, {}) is outside [{x0}, {x1}] x [{y0}, {y1}] of the `{}` convention: set data.sources.*.gaze_convention to how the dataset stores it",
+                    xy[0],
+                    xy[1],
+                    convention.as_str()
+                ),
+            ));
+        }
+        labels.push(GazeLabel::valid(convention.to_pixels(xy, image_size)?));
+    }
+    Ok(labels)
 }
 
 /// The gaze feature `key` of every frame as (x, y) in its stored convention, `None`

@@ -68,8 +68,32 @@ fn good_configs_pass() {
     assert!(configs.len() >= 3, "{configs:?}");
     for config in &configs {
         let out = vlia(&["check-config", config]);
-        assert!(out.status.success(), "{config}: {}", text(&out.stderr));
-        assert!(text(&out.stdout).contains(": ok"));
+        // A probe that starts from another run's checkpoint checks only once that run
+        // exists: until then it is refused like `train` refuses it, naming the key.
+        let text_of = std::fs::read_to_string(workspace_root().join(config)).unwrap();
+        let base = text_of.lines().find_map(|l| {
+            l.strip_prefix("init_from = \"")
+                .and_then(|rest| rest.strip_suffix('"'))
+        });
+        match base {
+            Some(base) if !workspace_root().join(base).exists() => {
+                assert_eq!(
+                    out.status.code(),
+                    Some(1),
+                    "{config}: {}",
+                    text(&out.stderr)
+                );
+                assert!(
+                    text(&out.stderr).contains("train.init_from"),
+                    "{config}: {}",
+                    text(&out.stderr)
+                );
+            }
+            _ => {
+                assert!(out.status.success(), "{config}: {}", text(&out.stderr));
+                assert!(text(&out.stdout).contains(": ok"));
+            }
+        }
     }
 }
 
@@ -231,6 +255,7 @@ fn hf_logits_reproduces_the_transformers_fixture() {
             expected.to_str().unwrap(),
             "--tolerance",
             tolerance,
+            "--force",
         ])
     };
     let out = run("1e-4");

@@ -612,6 +612,20 @@ impl TrainConfig {
                     )
                 });
             }
+            // The warm-up freezes the backbone and the intention head, adapters included:
+            // under LoRA only an expert that LoRA trains is left to learn from.
+            let expert_trains = lora.fully_trained.contains(&TrainedPart::Expert)
+                || lora.targets.iter().any(|t| t.part() == TrainedPart::Expert);
+            c.check(
+                self.frozen_backbone_steps == 0 || expert_trains,
+                "frozen_backbone_steps",
+                || {
+                    format!(
+                        "the warm-up trains only the action expert, and under [train.lora] the expert trains only when lora.fully_trained lists \"expert\" or lora.targets adapts it (expert_attention, expert_mlp): add one of those or set frozen_backbone_steps = 0, got {}",
+                        self.frozen_backbone_steps
+                    )
+                },
+            );
         }
         c.at_least("checkpoint_every", self.checkpoint_every, 1);
         if let Some(keep) = self.keep_every {

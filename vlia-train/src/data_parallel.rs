@@ -67,6 +67,17 @@ pub fn shards(size: usize, workers: usize) -> Vec<Range<usize>> {
 
 /// The losses and gradients of `model` (on the autodiff `device`) on `batch`, computed on
 /// `threads` threads.
+/// The gradients of `loss` for `model`'s parameters; a loss that no trained weight
+/// reaches (every part the step touches is frozen) is an error, not Burn's panic.
+fn gradients(loss: &Tensor<1>, model: &Vlia) -> Result<GradientsParams> {
+    if !loss.is_tracked() {
+        return Err(RunError::Invalid(
+            "no weight this step reaches trains (every part it uses is frozen): check train.frozen_backbone_steps and [train.lora]".into(),
+        ));
+    }
+    Ok(GradientsParams::from_grads(loss.backward(), model))
+}
+
 pub fn loss_and_gradients(
     setup: &RunSetup,
     model: &Vlia,
@@ -82,7 +93,7 @@ pub fn loss_and_gradients(
         let targets = setup.builder.targets(batch, device)?;
         let loss = model.loss(&inputs, &targets, settings, rng);
         let values = StepLoss::of(&loss);
-        let grads = GradientsParams::from_grads(loss.total.backward(), model);
+        let grads = gradients(&loss.total, model)?;
         return Ok((values, grads));
     }
     let draws = LossDraws::draw(
@@ -121,7 +132,7 @@ pub fn loss_and_gradients(
                     let targets = setup.builder.targets(&shard, device)?;
                     let loss = replica.loss_with(&inputs, &targets, settings, &draws, share);
                     let values = StepLoss::of(&loss);
-                    let grads = GradientsParams::from_grads(loss.total.backward(), &replica);
+                    let grads = gradients(&loss.total, &replica)?;
                     Ok((values, grads))
                 })
             })

@@ -31,6 +31,29 @@ use crate::progress::ProgressOutput;
 const HUMAN: &str = vlia_embodiments::human_hands::NAME;
 const ROBOT: &str = vlia_embodiments::aloha::NAME;
 
+/// Holds the device's random generator, which the process shares: from seeding to the
+/// end of initialisation, so that concurrent runs (tests, threads) cannot interleave.
+fn lock_generator() -> std::sync::MutexGuard<'static, ()> {
+    static GENERATOR: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    GENERATOR
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// The `[data.sources]` datasets of a run, each with its role.
+pub type OpenedDatasets = Vec<(Role, Box<dyn SampleSource>)>;
+
+/// What `data.norm_stats` takes as given instead of recomputing from the data.
+#[derive(Debug, Clone)]
+pub enum GivenStats {
+    /// Nothing: every embodiment's statistics are recomputed.
+    None,
+    /// Every embodiment's, from the `train.init_from` checkpoint.
+    All(DatasetStats),
+    /// The robot embodiment's, from a LeRobot `meta/stats.json`.
+    Robot(Box<vlia_core::normalization::EmbodimentStats>),
+}
+
 /// A run's derived pieces.
 #[derive(Debug, Clone)]
 pub struct RunSetup {
@@ -65,6 +88,13 @@ impl RunSetup {
                 Arc::new(WordTokenizer::new(&words))
             }
         };
+        let world_fps = vlia_sim::sim::SimConfig::default().fps;
+        if uses_world(&config) && (config.data.fps - world_fps).abs() > 1e-9 {
+            return Err(RunError::Invalid(format!(
+                "data.fps = {}: GazeWorld records {world_fps} frames per second and this run draws from it; use data.fps = {world_fps}, or give every role the run draws from a dataset ([data.sources])",
+                config.data.fps
+            )));
+        }
         let builder = InputBuilder::new(&config.model, &config.embodiments, registry, tokenizer)?;
         let robot = robot_embodiment(&config, &builder)?;
         let model_config = vlia_config(
@@ -86,10 +116,7 @@ impl RunSetup {
     /// A freshly initialised model; Burn's initialiser is seeded with the run seed so that
     /// two runs of one config start from the same weights.
     pub fn init_model(&self, device: &Device) -> Result<Vlia> {
-        // The device's generator is shared by the process: hold a lock from seeding to the
-        // end of initialisation so that concurrent runs (tests, threads) cannot interleave.
-        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-        let _guard = INIT.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let _guard = lock_generator();
         device.seed(self.config.run.seed);
         let mut model = self
             .model_config
@@ -110,6 +137,18 @@ impl RunSetup {
         // Burn initialises parameters lazily, on first use; draw them now, under the lock.
         model.visit(&mut TouchParams);
         Ok(model)
+    }
+
+    /// The model's parameter values, counted on a lazily built model (Burn allocates and
+    /// draws a parameter on first use, so nothing is allocated).
+    pub fn parameter_count(&self) -> Result<usize> {
+        // Building may still touch the shared generator: not while another run seeds it.
+        let _guard = lock_generator();
+        Ok(self
+            .model_config
+            .init(&Device::flex())
+            .map_err(|e| RunError::Invalid(format!("cannot build the model: {e}")))?
+            .num_params())
     }
 
     /// `model` with its VLM loaded from the Hugging Face PaliGemma folder `dir`
@@ -202,12 +241,29 @@ impl RunSetup {
     /// dataset (generated without the demonstrations a dataset replaces); otherwise no
     /// world is generated and the roles the run never draws from stay empty.
     pub fn training_sources(&self, progress: &ProgressOutput) -> Result<TrainingSources> {
-        let datasets = &self.config.data.sources;
         // Datasets first: a wrong path fails before minutes of generation.
-        let opened = datasets
+        let opened = self.open_datasets(progress)?;
+        self.training_sources_with(opened, progress)
+    }
+
+    /// The `[data.sources]` datasets, opened and checked against the model (layout,
+    /// cameras, frame rate).
+    pub fn open_datasets(&self, progress: &ProgressOutput) -> Result<OpenedDatasets> {
+        self.config
+            .data
+            .sources
             .entries()
             .map(|(role, dataset)| Ok((role, self.open_dataset(role, dataset, progress)?)))
-            .collect::<Result<Vec<_>>>()?;
+            .collect()
+    }
+
+    /// [`RunSetup::training_sources`] with the datasets already opened.
+    pub fn training_sources_with(
+        &self,
+        opened: OpenedDatasets,
+        progress: &ProgressOutput,
+    ) -> Result<TrainingSources> {
+        let datasets = &self.config.data.sources;
         let mut sources = if uses_world(&self.config) {
             let mut world = self.config.world.clone();
             if datasets.pretrain_human.is_some() {
@@ -277,6 +333,13 @@ impl RunSetup {
         let source: Box<dyn SampleSource> = match dataset.format {
             DatasetFormat::Lerobot => {
                 let source = LeRobotSource::open(dataset, embodiment).map_err(failed)?;
+                let fps = f64::from(source.fps());
+                if (fps - self.config.data.fps).abs() > 1e-6 {
+                    return Err(RunError::Invalid(format!(
+                        "{key}: the dataset records {fps} frames per second and data.fps is {}: a run's sources share one frame rate (an action chunk of model.horizon frames spans horizon / fps seconds); set data.fps = {fps}",
+                        self.config.data.fps
+                    )));
+                }
                 if dataset.gaze_key.is_some() {
                     progress.say(&format!(
                         "{key}: {} frames without a usable gaze label (NaN or vlia.gaze_valid false), trained without one",
@@ -315,9 +378,35 @@ impl RunSetup {
     /// `sources`, the `train.init_from` checkpoint's, or the robot embodiment's from a
     /// LeRobot `meta/stats.json` with the others recomputed.
     pub fn norm_stats(&self, sources: &mut TrainingSources) -> Result<DatasetStats> {
+        self.stats_from(self.given_stats()?, sources)
+    }
+
+    /// The run's statistics from what [`RunSetup::given_stats`] returned, the rest
+    /// recomputed from `sources`.
+    pub fn stats_from(
+        &self,
+        given: GivenStats,
+        sources: &mut TrainingSources,
+    ) -> Result<DatasetStats> {
+        match given {
+            GivenStats::None => self.recomputed_stats(sources),
+            GivenStats::All(stats) => Ok(stats),
+            GivenStats::Robot(from_file) => {
+                let mut stats = self.recomputed_stats(sources)?;
+                stats
+                    .embodiments
+                    .insert(self.robot.name().to_string(), *from_file);
+                Ok(stats)
+            }
+        }
+    }
+
+    /// The statistics `data.norm_stats` takes from a file rather than from the data,
+    /// read and checked (cheap: no sample is read).
+    pub fn given_stats(&self) -> Result<GivenStats> {
         let data = &self.config.data;
         match &data.norm_stats {
-            NormStatsChoice::Recompute => self.recomputed_stats(sources),
+            NormStatsChoice::Recompute => Ok(GivenStats::None),
             NormStatsChoice::FromCheckpoint => {
                 let path = self.config.train.init_from.as_ref().ok_or_else(|| {
                     RunError::Invalid(
@@ -351,7 +440,7 @@ impl RunSetup {
                         missing.name()
                     )));
                 }
-                Ok(meta.stats)
+                Ok(GivenStats::All(meta.stats))
             }
             NormStatsChoice::File(path) => {
                 let dataset = data.sources.robot.as_ref().ok_or_else(|| {
@@ -375,11 +464,7 @@ impl RunSetup {
                     data.normalization,
                 )
                 .map_err(|e| RunError::Invalid(format!("data.norm_stats: {e}")))?;
-                let mut stats = self.recomputed_stats(sources)?;
-                stats
-                    .embodiments
-                    .insert(robot.name().to_string(), from_file);
-                Ok(stats)
+                Ok(GivenStats::Robot(Box::new(from_file)))
             }
         }
     }

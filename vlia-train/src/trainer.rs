@@ -21,8 +21,8 @@ use crate::data_parallel::loss_and_gradients;
 use crate::error::{Mismatch, Result, RunError};
 use crate::metrics_log::{MetricsLog, StepRecord};
 use crate::phase::{
-    batch_size, first_action_step, largest_batch_size, min_learning_rate, phase_of,
-    steps_before_posttraining, total_steps,
+    batch_size, first_action_step, min_learning_rate, phase_of, steps_before_posttraining,
+    total_steps,
 };
 use crate::prefetch::{BatchPrefetcher, PreparedBatch};
 use crate::run_lock::RunLock;
@@ -176,32 +176,6 @@ fn starting_point(setup: &RunSetup, options: &TrainOptions, dir: &Path) -> Resul
     }
 }
 
-/// Refuses a batch whose estimated step memory exceeds the machine's memory, before any
-/// work: running out mid-step aborts the process without a checkpoint.
-fn check_step_fits(setup: &RunSetup, parameters: usize) -> Result<()> {
-    use sysinfo::{MemoryRefreshKind, RefreshKind, System};
-    use vlia_heads::memory_estimate::training_step_bytes;
-    let system = System::new_with_specifics(
-        RefreshKind::nothing().with_memory(MemoryRefreshKind::nothing().with_ram()),
-    );
-    let total = system.total_memory() as f64;
-    let batch = largest_batch_size(&setup.config.train);
-    let needed = training_step_bytes(&setup.model_config, batch, parameters);
-    // Unknown machine memory (0): nothing to compare with.
-    if total == 0.0 || needed <= total {
-        return Ok(());
-    }
-    let fixed = training_step_bytes(&setup.model_config, 0, parameters);
-    let per_sample = training_step_bytes(&setup.model_config, 1, parameters) - fixed;
-    let fits = ((total - fixed) / per_sample).floor().max(0.0) as usize;
-    let gib = |b: f64| b / (1u64 << 30) as f64;
-    Err(RunError::Invalid(format!(
-        "a batch of {batch} (train.batch_size or train.grounding_batch_size) needs about {:.1} GiB per training step (estimated from the model's sizes), but this machine has {:.1} GiB: use a batch of at most {fits}",
-        gib(needed),
-        gib(total)
-    )))
-}
-
 /// Trains `setup`'s config; see [`TrainOptions`].
 pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     let config = &setup.config;
@@ -213,12 +187,12 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     for folder in [&options.out_dir, &dir] {
         vlia_core::io::remove_stale_temporaries(folder)?;
     }
+    let checked = crate::preflight::preflight(setup, options.resume, &options.progress)?;
     let start = starting_point(setup, options, &dir)?;
-    check_step_fits(setup, start.model.num_params())?;
-    let mut sources = setup.training_sources(&options.progress)?;
+    let mut sources = setup.training_sources_with(checked.datasets, &options.progress)?;
     let stats = match start.stats {
         Some(s) => s,
-        None => setup.norm_stats(&mut sources)?,
+        None => setup.stats_from(checked.given_stats, &mut sources)?,
     };
     std::fs::create_dir_all(&options.out_dir).map_err(|e| RunError::file(&options.out_dir, e))?;
     let config_text =

@@ -62,6 +62,9 @@ enum Command {
         /// Largest absolute difference `--expect` accepts.
         #[arg(long, default_value_t = 1e-4, requires = "expect")]
         tolerance: f32,
+        /// Replace output files that already exist (an output is never one of the inputs).
+        #[arg(long)]
+        force: bool,
     },
     /// Train a config: grounding on human gaze (`train.grounding_steps`), pre-training on
     /// human clips (`train.pretrain_steps`), then post-training on robot + human data
@@ -121,6 +124,9 @@ enum Command {
         /// Merge the LoRA adapters into their weights (W + alpha / rank * A B).
         #[arg(long)]
         merge_lora: bool,
+        /// Replace output files that already exist (an output is never one of the inputs).
+        #[arg(long)]
+        force: bool,
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
     },
@@ -191,6 +197,9 @@ enum Command {
         /// Keep every N-th frame when writing samples.
         #[arg(long, default_value_t = 1)]
         stride: usize,
+        /// Replace output files that already exist (an output is never one of the inputs).
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -203,11 +212,15 @@ enum DatasetCommand {
         /// Experiment TOML file (its `[world]` section).
         #[arg(long)]
         config: PathBuf,
-        /// A folder that does not exist yet.
+        /// The export's folder: written whole into `<out>.partial` and renamed into place
+        /// when complete.
         #[arg(long)]
         out: PathBuf,
         #[arg(long, value_enum, default_value = "lerobot-v3")]
         format: commands::dataset::ExportFormat,
+        /// Replace an existing export at `--out` (once the new one is complete).
+        #[arg(long)]
+        force: bool,
     },
     /// Print a LeRobot dataset's format, fps, episodes, frames, features, tasks and gaze.
     Info {
@@ -225,6 +238,9 @@ enum DatasetCommand {
         /// How the gaze feature is stored: centered ([-1, 1]), unit ([0, 1]) or pixels.
         #[arg(long, default_value = "centered")]
         gaze_convention: String,
+        /// Replace an existing `--preview` file.
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -246,11 +262,12 @@ fn main() -> ExitCode {
             device,
             expect,
             tolerance,
+            force,
         } => {
             let expected = expect
                 .as_deref()
                 .map(|path| commands::hf_logits::Expected { path, tolerance });
-            commands::hf_logits::run(&checkpoint, &inputs, &out, device, expected)
+            commands::hf_logits::run(&checkpoint, &inputs, &out, force, device, expected)
         }
         Command::Train {
             config,
@@ -270,7 +287,8 @@ fn main() -> ExitCode {
             out,
             merge_lora,
             device,
-        } => commands::export::run(&registry, &checkpoint, &out, merge_lora, device),
+            force,
+        } => commands::export::run(&registry, &checkpoint, &out, merge_lora, force, device),
         Command::Curves { config, device } => commands::curves::run(&registry, &config, device),
         Command::Serve {
             checkpoint,
@@ -309,8 +327,9 @@ fn main() -> ExitCode {
                     config,
                     out,
                     format,
+                    force,
                 },
-        } => commands::dataset::export(&registry, &config, &out, format),
+        } => commands::dataset::export(&registry, &config, &out, format, force),
         Command::Dataset {
             command:
                 DatasetCommand::Info {
@@ -319,11 +338,13 @@ fn main() -> ExitCode {
                     image_key,
                     gaze_key,
                     gaze_convention,
+                    force,
                 },
         } => parse_gaze_convention(&gaze_convention).and_then(|convention| {
             commands::dataset::info(
                 &path,
                 preview.as_deref(),
+                force,
                 image_key.as_deref(),
                 gaze_key.as_deref(),
                 convention,
@@ -334,12 +355,14 @@ fn main() -> ExitCode {
             preview,
             out,
             stride,
+            force,
         } => commands::gen_data::run(
             &registry,
             &config,
             preview.as_deref(),
             out.as_deref(),
             stride,
+            force,
         ),
     };
     match result {

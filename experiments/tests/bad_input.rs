@@ -377,3 +377,186 @@ fn hf_logits_with_a_missing_folder_or_bad_inputs() {
     );
     assert!(!out.exists(), "no output may be written on error");
 }
+
+/// What `train` refuses before its first step, `check-config` refuses too, with the same
+/// key: the two run one set of checks.
+#[test]
+fn check_config_refuses_what_train_refuses() {
+    let dir = Scratch::new("parity");
+    let nowhere = dir.0.join("nowhere");
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "dataset",
+            micro_config(&dir.0, "dataset", "")
+                + &format!(
+                    "\n[data.sources.robot]\npath = \"{}\"\nembodiment = \"aloha\"\n",
+                    nowhere.display()
+                ),
+            vec!["data.sources.robot", "nowhere"],
+        ),
+        (
+            "init-from",
+            micro_config(&dir.0, "init-from", "").replace(
+                "[train]\n",
+                &format!("[train]\ninit_from = \"{}\"\n", nowhere.display()),
+            ),
+            vec!["train.init_from", "nowhere"],
+        ),
+        (
+            "init-vlm-from",
+            micro_config(&dir.0, "init-vlm-from", "").replace(
+                "[train]\n",
+                &format!("[train]\ninit_vlm_from = \"{}\"\n", nowhere.display()),
+            ),
+            vec!["train.init_vlm_from", "nowhere"],
+        ),
+        (
+            "batch",
+            micro_config(&dir.0, "batch", "").replace("batch_size = 2", "batch_size = 100000000"),
+            vec!["train.batch_size", "GiB", "at most"],
+        ),
+        (
+            "dataset-fps",
+            micro_config(&dir.0, "dataset-fps", "")
+                + &format!(
+                    "\n[data.sources.robot]\npath = \"{}\"\nembodiment = \"aloha\"\nimage_key = \"observation.images.head\"\n",
+                    Path::new(env!("CARGO_MANIFEST_DIR"))
+                        .join("../vlia-data/tests/fixtures/lerobot/images_v30")
+                        .display()
+                ),
+            vec!["data.sources.robot", "25 frames per second", "data.fps"],
+        ),
+        (
+            "world-fps",
+            micro_config(&dir.0, "world-fps", "\n[data]\nfps = 25\n"),
+            vec!["data.fps", "GazeWorld"],
+        ),
+        (
+            "lora-warm-up",
+            micro_config(
+                &dir.0,
+                "lora-warm-up",
+                "\n[train.lora]\nrank = 2\ntargets = [\"decoder_attention\"]\nfully_trained = [\"intention\"]\n",
+            )
+            .replace("[train]\n", "[train]\nfrozen_backbone_steps = 1\n"),
+            vec!["frozen_backbone_steps", "expert"],
+        ),
+    ];
+    for (name, text, names) in cases {
+        let config = dir.write(&format!("{name}.toml"), text);
+        refused(&vlia(&["check-config", s(&config)]), &names);
+        refused(&vlia(&["train", "--config", s(&config)]), &names);
+    }
+}
+
+/// Outputs must be regular files or absent, never an input, and an existing file is
+/// replaced only with `--force`.
+#[test]
+fn writers_refuse_special_files_inputs_and_existing_outputs() {
+    let dir = Scratch::new("writers");
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../vlia-backbones/fixtures/tiny_paligemma");
+    let checkpoint = dir.0.join("hf");
+    std::fs::create_dir_all(&checkpoint).unwrap();
+    for file in ["config.json", "model.safetensors"] {
+        std::fs::copy(fixture.join(file), checkpoint.join(file)).unwrap();
+    }
+    let inputs = fixture.join("inputs.safetensors");
+    let logits = |out: &Path, force: bool| {
+        let mut args = vec![
+            "hf-logits",
+            "--checkpoint",
+            s(&checkpoint),
+            "--inputs",
+            s(&inputs),
+            "--out",
+            s(out),
+        ];
+        if force {
+            args.push("--force");
+        }
+        vlia(&args)
+    };
+    refused(
+        &logits(Path::new("/dev/null"), true),
+        &["/dev/null", "special file"],
+    );
+    let weights = checkpoint.join("model.safetensors");
+    let before = std::fs::read(&weights).unwrap();
+    refused(&logits(&weights, true), &["--out", "input"]);
+    assert_eq!(
+        std::fs::read(&weights).unwrap(),
+        before,
+        "the checkpoint changed"
+    );
+    let existing = dir.write("old.safetensors", "keep me");
+    refused(&logits(&existing, false), &["--out", "--force"]);
+    assert_eq!(std::fs::read(&existing).unwrap(), b"keep me");
+    let out = logits(&existing, true);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_ne!(std::fs::read(&existing).unwrap(), b"keep me");
+
+    let (_, trained) = trained(&dir, "merged", 2);
+    refused(
+        &vlia(&[
+            "export",
+            "--checkpoint",
+            s(&trained),
+            "--merge-lora",
+            "--out",
+            s(&dir.0.join("weights.toml")),
+        ]),
+        &["--out", ".safetensors"],
+    );
+    refused(
+        &vlia(&[
+            "gen",
+            "--config",
+            s(&dir.0.join("merged.toml")),
+            "--out",
+            "/dev/null",
+        ]),
+        &["/dev/null", "special file"],
+    );
+}
+
+/// A checkpoint trained with EMA but stripped of its EMA weights is refused, not
+/// evaluated on the raw weights.
+#[test]
+fn a_checkpoint_stripped_of_its_ema_is_refused() {
+    let dir = Scratch::new("ema");
+    let (config, checkpoint) = trained(&dir, "ema", 2);
+    let bytes = std::fs::read(&checkpoint).unwrap();
+    let (json, data_start) = header(&bytes);
+    // The remaining tensors' bytes, packed again (safetensors wants no gaps).
+    let mut kept = serde_json::Map::new();
+    let mut data = Vec::new();
+    for (key, value) in json {
+        if key.starts_with("ema.") {
+            continue;
+        }
+        let mut value = value;
+        if let Some(offsets) = value.get("data_offsets").cloned() {
+            let [begin, end] = [0, 1].map(|i| offsets[i].as_u64().unwrap() as usize);
+            let start = data.len();
+            data.extend_from_slice(&bytes[data_start + begin..data_start + end]);
+            value["data_offsets"] = serde_json::json!([start, data.len()]);
+        }
+        kept.insert(key, value);
+    }
+    assert!(
+        data.len() < bytes.len() - data_start,
+        "no EMA tensors to strip"
+    );
+    let mut packed = with_header(&bytes[..data_start], &kept);
+    packed.extend_from_slice(&data);
+    let stripped = dir.write("stripped.safetensors", packed);
+    refused(
+        &vlia(&["eval", "--checkpoint", s(&stripped), "--config", s(&config)]),
+        &["stripped.safetensors", "ema"],
+    );
+}

@@ -397,3 +397,70 @@ fn dataset_info_describes_lerobot_and_hdf5_data() {
         assert!(stderr.contains("`hdf5` cargo feature"), "{stderr}");
     }
 }
+
+/// An export never mixes with another or with what a killed one left: a second export to
+/// a folder being written is refused, a stale `<out>.partial` is cleared by the rerun,
+/// and an existing export is replaced only with `--force`.
+#[test]
+fn exports_are_locked_staged_and_replaced_only_with_force() {
+    let dir = common::fresh_dir("export-lock");
+    let config = dir.join("smoke.toml");
+    std::fs::write(&config, config_text("smoke", &dir.join("runs"), "")).unwrap();
+    let out = dir.join("export");
+    let export = |extra: &[&str]| {
+        let mut args = vec![
+            "dataset",
+            "export",
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        Command::new(env!("CARGO_BIN_EXE_vlia"))
+            .args(&args)
+            .output()
+            .unwrap()
+    };
+    let stderr = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).into_owned();
+
+    // Another export holds the lock.
+    let held = vlia_core::file_lock::FileLock::acquire(&dir.join("export.lock")).unwrap();
+    let refused = export(&[]);
+    assert_eq!(refused.status.code(), Some(1), "{}", stderr(&refused));
+    assert!(
+        stderr(&refused).contains("another export"),
+        "{}",
+        stderr(&refused)
+    );
+    assert!(!out.exists());
+    drop(held);
+
+    // A killed export's staging folder, half written.
+    let staging = dir.join("export.partial");
+    std::fs::create_dir_all(staging.join("robot/meta")).unwrap();
+    std::fs::write(staging.join("robot/meta/info.json"), "{ torn").unwrap();
+    let first = export(&[]);
+    assert!(first.status.success(), "{}", stderr(&first));
+    assert!(!staging.exists(), "the staging folder is left behind");
+    let robot = out.join("robot/meta/info.json");
+    let written = std::fs::read(&robot).unwrap();
+    assert!(serde_json::from_slice::<serde_json::Value>(&written).is_ok());
+
+    let again = export(&[]);
+    assert_eq!(again.status.code(), Some(1), "{}", stderr(&again));
+    assert!(stderr(&again).contains("--force"), "{}", stderr(&again));
+    let forced = export(&["--force"]);
+    assert!(forced.status.success(), "{}", stderr(&forced));
+    assert_eq!(
+        std::fs::read(&robot).unwrap(),
+        written,
+        "the same world, exported again"
+    );
+    let left: Vec<_> = std::fs::read_dir(&*dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("export.") && n != "export.lock")
+        .collect();
+    assert!(left.is_empty(), "left beside the export: {left:?}");
+}

@@ -1,20 +1,23 @@
 //! `vlia dataset export`: GazeWorld's demonstrations as LeRobot v3.0 datasets;
 //! `vlia dataset info`: what a LeRobot dataset holds, with an optional preview sheet.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use vlia_core::data_sources::{
-    DEFAULT_IMAGE_KEY, DatasetFormat, DatasetSourceConfig, GazeConvention, GazeOrder,
+    DEFAULT_ACTION_KEY, DEFAULT_IMAGE_KEY, DEFAULT_STATE_KEY, DatasetFormat, DatasetSourceConfig,
+    GazeConvention, GazeOrder,
 };
+use vlia_core::file_lock::{FileLock, LockError};
 use vlia_core::gaze_filter::GazeFilterConfig;
+use vlia_core::output_path::check_output_file;
 use vlia_core::sample_source::{Role, SampleSource};
 use vlia_core::{GazePoint, Image, LayoutKind, Registry, load_config};
 use vlia_data::gazevla_hdf5::GazeVlaClipSource;
 use vlia_data::lerobot::camera::Camera;
-use vlia_data::lerobot::source::{GAZE_VALID_KEY, stored_gaze};
+use vlia_data::lerobot::source::{GAZE_VALID_KEY, checked_vectors, gaze_labels};
 use vlia_data::lerobot::writer::GAZE_KEY;
 use vlia_data::lerobot::{ExportSpec, LeRobotDataset, write_v30};
 use vlia_sim::preview::{contact_sheet, draw_cross, save_png, upscale};
@@ -36,20 +39,115 @@ const EXPORTED: [(&str, Role); 3] = [
     ("robot", Role::Robot),
 ];
 
+/// `<out>` with `suffix` appended to its last component, beside it.
+fn sibling(out: &Path, suffix: &str) -> PathBuf {
+    let mut name = out.file_name().unwrap_or_default().to_os_string();
+    name.push(suffix);
+    out.with_file_name(name)
+}
+
+/// Writes the export whole into `<out>.partial`, under a lock that keeps a second export
+/// to the same `--out` out, and renames it into place when complete: an interrupted or
+/// failed export (a full disk) leaves no `<out>`, and a rerun starts clean.
 pub fn export(
     registry: &Registry,
     config_path: &Path,
     out: &Path,
     format: ExportFormat,
+    force: bool,
 ) -> Result<(), String> {
     let ExportFormat::LeRobotV3 = format;
     let config: ExperimentConfig = load_config(config_path, registry).map_err(|e| e.to_string())?;
-    if out.exists() {
-        return Err(format!(
-            "{}: already exists; remove it or choose another --out (an export never overwrites)",
-            out.display()
-        ));
+    if out.file_name().is_none() {
+        return Err(format!("--out {}: name a folder", out.display()));
     }
+    let exists = |out: &Path| -> Result<bool, String> {
+        match std::fs::symlink_metadata(out) {
+            Ok(meta) if meta.is_dir() => Ok(true),
+            Ok(_) => Err(format!(
+                "--out {}: exists and is not a folder; an export writes a folder",
+                out.display()
+            )),
+            Err(_) => Ok(false),
+        }
+    };
+    let refuse_existing = |out: &Path| {
+        format!(
+            "--out {}: already exists; pass --force to replace it once the new export is complete, or choose another folder",
+            out.display()
+        )
+    };
+    if exists(out)? && !force {
+        return Err(refuse_existing(out));
+    }
+    let lock_path = sibling(out, ".lock");
+    let _lock = FileLock::acquire(&lock_path).map_err(|e| match e {
+        LockError::Held { holder } => format!(
+            "--out {}: another export to this folder is running{}; wait for it or choose another folder",
+            out.display(),
+            holder.map_or(String::new(), |pid| format!(" (process {pid})"))
+        ),
+        LockError::Io(e) => e.to_string(),
+    })?;
+    // Again under the lock: an export that held it may have just finished.
+    if exists(out)? && !force {
+        return Err(refuse_existing(out));
+    }
+    // Whatever is in the staging folder was left by an export that no longer runs.
+    let staging = sibling(out, ".partial");
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(|e| format!("{}: {e}", staging.display()))?;
+    }
+    let written = write_export(registry, &config, &staging);
+    let written = match written {
+        Ok(w) => w,
+        Err(e) => {
+            // Best effort: a full disk may refuse even this, and the next run removes it.
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(e);
+        }
+    };
+    if exists(out)? {
+        let replaced = sibling(out, ".replaced");
+        let _ = std::fs::remove_dir_all(&replaced);
+        std::fs::rename(out, &replaced).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::rename(&staging, out).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::remove_dir_all(&replaced).map_err(|e| format!("{}: {e}", replaced.display()))?;
+    } else {
+        std::fs::rename(&staging, out).map_err(|e| format!("{}: {e}", out.display()))?;
+    }
+    println!(
+        "exported to {} in {:.1} s. To train on it, add to the config:",
+        out.display(),
+        written.seconds
+    );
+    for (folder, role, embodiment, gaze) in written.datasets {
+        println!(
+            "\n[data.sources.{}]\npath = \"{}\"\nembodiment = \"{}\"{}",
+            role.as_str(),
+            out.join(folder).display(),
+            embodiment.name(),
+            if gaze {
+                format!("\ngaze_key = \"{GAZE_KEY}\"\ngaze_convention = \"centered\"")
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(())
+}
+
+/// What [`write_export`] wrote: (folder, role, embodiment, with gaze) per dataset.
+struct Written {
+    datasets: Vec<(&'static str, Role, Arc<dyn vlia_core::Embodiment>, bool)>,
+    seconds: f64,
+}
+
+fn write_export(
+    registry: &Registry,
+    config: &ExperimentConfig,
+    out: &Path,
+) -> Result<Written, String> {
     let started = Instant::now();
     let world_config = &config.world;
     let total =
@@ -107,25 +205,10 @@ pub fn export(
         );
         written.push((folder, role, Arc::clone(embodiment), gaze));
     }
-    println!(
-        "exported to {} in {:.1} s. To train on it, add to the config:",
-        out.display(),
-        started.elapsed().as_secs_f64()
-    );
-    for (folder, role, embodiment, gaze) in written {
-        println!(
-            "\n[data.sources.{}]\npath = \"{}\"\nembodiment = \"{}\"{}",
-            role.as_str(),
-            out.join(folder).display(),
-            embodiment.name(),
-            if gaze {
-                format!("\ngaze_key = \"{GAZE_KEY}\"\ngaze_convention = \"centered\"")
-            } else {
-                String::new()
-            }
-        );
-    }
-    Ok(())
+    Ok(Written {
+        datasets: written,
+        seconds: started.elapsed().as_secs_f64(),
+    })
 }
 
 fn bar(len: u64, what: &str) -> Result<ProgressBar, String> {
@@ -161,10 +244,14 @@ fn preview_tile(image: &Image, gaze: Option<GazePoint>) -> Image {
 pub fn info(
     path: &Path,
     preview: Option<&Path>,
+    force: bool,
     image_key: Option<&str>,
     gaze_key: Option<&str>,
     gaze_convention: GazeConvention,
 ) -> Result<(), String> {
+    if let Some(preview) = preview {
+        check_output_file(preview, "--preview", &[path], force).map_err(|e| e.to_string())?;
+    }
     let is_hdf5 = |p: &Path| p.extension().is_some_and(|e| e == "hdf5" || e == "h5");
     let hdf5_folder = path.is_dir()
         && !path.join("meta/info.json").exists()
@@ -198,6 +285,26 @@ pub fn info(
     if dataset.tasks.len() > 10 {
         println!("    ... and {} more", dataset.tasks.len() - 10);
     }
+    // State and action as training reads them (finite, within range, every row).
+    let vectors: Vec<&str> = [DEFAULT_STATE_KEY, DEFAULT_ACTION_KEY]
+        .into_iter()
+        .filter(|k| info.features.contains_key(*k))
+        .collect();
+    for key in &vectors {
+        let width = info
+            .feature(path, key)
+            .map_err(|e| e.to_string())?
+            .width()
+            .ok_or_else(|| format!("{}: `{key}` is not a vector", path.display()))?;
+        checked_vectors(&dataset, key, width).map_err(|e| e.to_string())?;
+    }
+    if !vectors.is_empty() {
+        println!(
+            "  values    `{}`: every row finite and within ±{:e}, as training checks",
+            vectors.join("`, `"),
+            vlia_core::error::MAX_ABS_VALUE
+        );
+    }
     let stats = path.join("meta/stats.json");
     if stats.is_file() {
         let lines = vlia_data::lerobot::stats::describe(&stats).map_err(|e| e.to_string())?;
@@ -229,23 +336,45 @@ pub fn info(
             .contains_key(GAZE_KEY)
             .then(|| GAZE_KEY.to_string())
     });
-    let gaze = match &gaze_key {
-        Some(key) => {
-            let points = stored_gaze(&dataset, key, GazeOrder::Xy).map_err(|e| e.to_string())?;
+    let camera_key = match image_key {
+        Some(k) => Some(k.to_string()),
+        None => info
+            .features
+            .iter()
+            .find(|(_, f)| f.is_camera())
+            .map(|(k, _)| k.clone()),
+    };
+    let camera = camera_key
+        .as_deref()
+        .map(|key| Camera::open(&dataset, key))
+        .transpose()
+        .map_err(|e| e.to_string())?;
+    // The labels as training converts and checks them: a dataset `train` would refuse
+    // is refused here too.
+    let gaze = match (&gaze_key, &camera) {
+        (Some(key), Some(camera)) => {
+            let labels = gaze_labels(&dataset, key, gaze_convention, GazeOrder::Xy, camera.size())
+                .map_err(|e| e.to_string())?;
             let flagged = dataset.has_column(GAZE_VALID_KEY);
-            let valid = points.iter().filter(|p| p.is_some()).count();
+            let valid = labels.iter().filter(|l| l.valid).count();
             println!(
-                "  gaze      `{key}`: {valid} of {} frames valid{}",
-                points.len(),
+                "  gaze      `{key}` ({} convention, in pixels of `{}`): {valid} of {} frames valid{}",
+                gaze_convention.as_str(),
+                camera.key(),
+                labels.len(),
                 if flagged {
                     format!(" (`{GAZE_VALID_KEY}`)")
                 } else {
                     String::new()
                 }
             );
-            Some(points)
+            Some(labels)
         }
-        None => {
+        (Some(key), None) => {
+            println!("  gaze      `{key}`, but no camera feature to place it in");
+            None
+        }
+        (None, _) => {
             println!("  gaze      none (no `{GAZE_KEY}` feature; name one with --gaze-key)");
             None
         }
@@ -253,16 +382,8 @@ pub fn info(
     let Some(preview) = preview else {
         return Ok(());
     };
-    let key = match image_key {
-        Some(k) => k.to_string(),
-        None => info
-            .features
-            .iter()
-            .find(|(_, f)| f.is_camera())
-            .map(|(k, _)| k.clone())
-            .ok_or("the dataset has no camera feature to preview")?,
-    };
-    let mut camera = Camera::open(&dataset, &key).map_err(|e| e.to_string())?;
+    let mut camera = camera.ok_or("the dataset has no camera feature to preview")?;
+    let key = camera.key().to_string();
     let frames: Vec<(usize, usize)> = dataset
         .episodes
         .iter()
@@ -273,14 +394,11 @@ pub fn info(
     for &(episode, frame) in frames.iter().step_by(step).take(PREVIEW_TILES) {
         let image = camera.frame(episode, frame).map_err(|e| e.to_string())?;
         let row = dataset.episodes[episode].first_row + frame;
-        let point = match gaze.as_ref().and_then(|g| g[row]) {
-            Some(stored) => Some(
-                gaze_convention
-                    .to_pixels(stored, image.size())
-                    .map_err(|e| e.to_string())?,
-            ),
-            None => None,
-        };
+        let point = gaze
+            .as_ref()
+            .map(|g| g[row])
+            .filter(|l| l.valid)
+            .map(|l| l.point);
         let tile = preview_tile(&image, point);
         tiles.push(tile);
     }

@@ -5,6 +5,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use vlia_core::output_path::check_output_file;
 use vlia_core::sample_store::write_samples;
 use vlia_core::{Registry, load_config};
 use vlia_sim::preview::save_png;
@@ -18,7 +19,16 @@ pub fn run(
     preview: Option<&Path>,
     out: Option<&Path>,
     stride: usize,
+    force: bool,
 ) -> Result<(), String> {
+    for (path, flag) in [(preview, "--preview"), (out, "--out")] {
+        if let Some(path) = path {
+            check_output_file(path, flag, &[config_path], force).map_err(|e| e.to_string())?;
+        }
+    }
+    if preview.is_some() && preview == out {
+        return Err("--preview and --out name the same file: give each its own".into());
+    }
     let config: ExperimentConfig = load_config(config_path, registry).map_err(|e| e.to_string())?;
     let world_config = &config.world;
     let started = Instant::now();

@@ -10,6 +10,7 @@ use vlia_backbones::hf_import::load_hf_paligemma;
 use vlia_backbones::hf_logits::paligemma_logits;
 use vlia_core::DeviceChoice;
 use vlia_core::io::atomic_write;
+use vlia_core::output_path::check_output_file;
 
 /// The reference logits `vlia hf-logits --expect` compares with, and how closely.
 pub struct Expected<'a> {
@@ -21,9 +22,13 @@ pub fn run(
     checkpoint: &Path,
     inputs: &Path,
     out: &Path,
+    force: bool,
     device: DeviceChoice,
     expected: Option<Expected>,
 ) -> Result<(), String> {
+    let mut reads = vec![checkpoint, inputs];
+    reads.extend(expected.as_ref().map(|e| e.path));
+    check_output_file(out, "--out", &reads, force).map_err(|e| e.to_string())?;
     let device = device.device().map_err(|e| e.to_string())?;
     let bytes = std::fs::read(inputs).map_err(|e| format!("{}: {e}", inputs.display()))?;
     let file = SafeTensors::deserialize(&bytes)
@@ -65,8 +70,8 @@ pub fn run(
     let (model, config) = load_hf_paligemma(checkpoint, &device).map_err(|e| e.to_string())?;
     let loaded = started.elapsed().as_secs_f64();
     let started = std::time::Instant::now();
-    let logits = paligemma_logits(&model, config.image_token_index, pixel_values, input_ids)
-        .map_err(|e| e.to_string())?;
+    let logits =
+        paligemma_logits(&model, &config, pixel_values, input_ids).map_err(|e| e.to_string())?;
     let shape = logits.dims().to_vec();
     let values: Vec<f32> = logits
         .into_data()

@@ -130,13 +130,146 @@ pub fn hf_import(data: &[u8]) {
     let _ = vlia_backbones::hf_import::load_hf_paligemma(&dir, &Device::flex());
 }
 
+/// A LeRobot `meta/info.json` as `vlia dataset info` and training open it, then each of
+/// its path templates filled as the reader fills them (huge indices included).
+pub fn lerobot_info(data: &[u8]) {
+    use vlia_data::lerobot::template::{Arg, fill};
+    let root = scratch().join("lerobot");
+    std::fs::create_dir_all(root.join("meta")).expect("a writable temp dir");
+    std::fs::write(root.join("meta/info.json"), data).expect("a writable temp dir");
+    if let Ok((info, _)) = vlia_data::lerobot::Info::load(&root) {
+        let templates = [Some(&info.data_path), info.video_path.as_ref()];
+        for template in templates.into_iter().flatten() {
+            for index in [0, 7, usize::MAX] {
+                let args = [
+                    ("episode_chunk", Arg::Int(index)),
+                    ("episode_index", Arg::Int(index)),
+                    ("chunk_index", Arg::Int(index)),
+                    ("file_index", Arg::Int(index)),
+                    ("video_key", Arg::Text("observation.images.cam_high")),
+                ];
+                let _ = fill(template, &args, &root);
+            }
+        }
+        for key in info.features.keys() {
+            let _ = info.feature(&root, key);
+        }
+    }
+    let _ = vlia_data::lerobot::LeRobotDataset::open(&root);
+}
+
+/// One websocket request frame as `vlia serve` reads it: msgpack, then the observation
+/// checks, against an ALOHA server with two cameras that can be steered.
+pub fn serve_request(data: &[u8]) {
+    use vlia_serve::request::{ServeSpec, ServedEmbodiment, parse};
+    static SPEC: OnceLock<ServeSpec> = OnceLock::new();
+    let spec = SPEC.get_or_init(|| ServeSpec {
+        image_size: vlia_core::ImageSize::new(16, 16).expect("a valid size"),
+        image_key: "cam_high".into(),
+        views: vec!["cam_left_wrist".into()],
+        embodiments: vec![ServedEmbodiment {
+            name: "aloha".into(),
+            state_dim: 14,
+            action_dim: 14,
+        }],
+        default_embodiment: "aloha".into(),
+        steerable: true,
+    });
+    if let Ok(value) = vlia_serve::numpy_msgpack::decode(data) {
+        let _ = parse(&value, spec);
+    }
+}
+
+/// One GazeVLA HDF5 clip's arrays, as libhdf5 hands them to the converter: the bytes
+/// choose the frame count, which hands are present, the gaze order, shape faults and
+/// every stored number (read as raw f64s, so NaN, infinities and 1e308 all occur). What
+/// libhdf5 itself parses is its own; everything the file's contents control is VLIA's.
+pub fn hdf5_clip(data: &[u8]) {
+    use vlia_data::gazevla_hdf5::clip_arrays::{ClipArrays, HandArrays, StoredArray, convert};
+    static JPEG: OnceLock<Vec<u8>> = OnceLock::new();
+    let jpeg = JPEG.get_or_init(|| {
+        let mut bytes = std::io::Cursor::new(Vec::new());
+        image::RgbImage::from_pixel(16, 12, image::Rgb([90, 120, 200]))
+            .write_to(&mut bytes, image::ImageFormat::Jpeg)
+            .expect("an in-memory JPEG");
+        bytes.into_inner()
+    });
+    let [frames, flags, faults, rest @ ..] = data else {
+        return;
+    };
+    let n = usize::from(frames % 12);
+    let mut numbers = rest
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .cycle();
+    let mut next = move || numbers.next().unwrap_or(0.5);
+    // A fault bit takes one frame off a shape, so each check sees a mismatch.
+    let mut array = |shape: Vec<usize>, fault: u8| {
+        let mut shape = shape;
+        if faults & fault != 0 {
+            shape[0] = shape[0].saturating_sub(1);
+        }
+        let count: usize = shape.iter().product();
+        StoredArray {
+            values: (0..count).map(|_| next()).collect(),
+            shape,
+        }
+    };
+    let intrinsic = array(vec![3, 3], 1);
+    let extrinsic = array(vec![n, 4, 4], 2);
+    let mut hand_mask = array(vec![n, 2], 4);
+    hand_mask.values.iter_mut().enumerate().for_each(|(i, v)| {
+        *v = f64::from(flags >> (i % 4) & 1);
+    });
+    let gaze_mask = array(vec![n, 1], 8);
+    let gaze = array(vec![n, 2], 16);
+    let mut hand = |fault: u8| {
+        Some(HandArrays {
+            wrist: array(vec![n, 4, 4], fault),
+            tips: std::array::from_fn(|_| array(vec![n, 4, 4], 0)),
+        })
+    };
+    let hands = [
+        if flags & 0x10 != 0 { hand(32) } else { None },
+        if flags & 0x20 != 0 { hand(64) } else { None },
+    ];
+    let image = if faults & 128 != 0 {
+        rest.get(..rest.len().min(64)).unwrap_or_default().to_vec()
+    } else {
+        jpeg.clone()
+    };
+    let arrays = ClipArrays {
+        jpegs: vec![image; n],
+        instruction: "pick up the cup".into(),
+        intrinsic,
+        extrinsic,
+        hand_mask,
+        gaze_mask,
+        gaze,
+        hands,
+    };
+    let order = if flags & 0x40 != 0 {
+        vlia_core::data_sources::GazeOrder::Yx
+    } else {
+        vlia_core::data_sources::GazeOrder::Xy
+    };
+    let source_fps =
+        [30.0, 25.0, 1.0, 1000.0][usize::from(flags >> 6 & 1) * 2 + usize::from(faults & 1)];
+    let filter = vlia_core::gaze_filter::GazeFilterConfig::default();
+    let path = Path::new("fuzz.hdf5");
+    let _ = convert(path, &arrays, order, source_fps, 30.0, &filter);
+}
+
 /// A fuzz target: arbitrary bytes in, no panic out.
 pub type Target = fn(&[u8]);
 
 /// The targets by name, for the corpus replay.
-pub const TARGETS: [(&str, Target); 4] = [
+pub const TARGETS: [(&str, Target); 7] = [
     ("config", config),
     ("checkpoint", checkpoint),
     ("sample_store", sample_store),
     ("hf_import", hf_import),
+    ("lerobot_info", lerobot_info),
+    ("serve_request", serve_request),
+    ("hdf5_clip", hdf5_clip),
 ];

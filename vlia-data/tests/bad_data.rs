@@ -187,3 +187,59 @@ fn a_camera_side_past_any_camera_is_refused_not_wrapped() {
         &["features.observation.images.head.shape", "4294967360"],
     );
 }
+
+/// Rewrites the float column `key` of the parquet file at `path` through `edit(row, v)`.
+fn edit_float_column(path: &Path, key: &str, edit: impl Fn(usize, f64) -> f64) {
+    use arrow_array::{Array, ArrayRef, Float32Array, Float64Array, RecordBatch};
+    use parquet::arrow::ArrowWriter;
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    let file = std::fs::File::open(path).unwrap();
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
+    let batches: Vec<RecordBatch> = reader.map(Result::unwrap).collect();
+    let schema = batches[0].schema();
+    let index = schema.index_of(key).unwrap();
+    let mut row = 0;
+    let edited: Vec<RecordBatch> = batches
+        .iter()
+        .map(|batch| {
+            let column = batch.column(index);
+            let new: ArrayRef = if let Some(c) = column.as_any().downcast_ref::<Float32Array>() {
+                std::sync::Arc::new(Float32Array::from_iter_values(
+                    (0..c.len()).map(|i| edit(row + i, f64::from(c.value(i))) as f32),
+                ))
+            } else {
+                let c = column.as_any().downcast_ref::<Float64Array>().unwrap();
+                std::sync::Arc::new(Float64Array::from_iter_values(
+                    (0..c.len()).map(|i| edit(row + i, c.value(i))),
+                ))
+            };
+            row += batch.num_rows();
+            let mut columns = batch.columns().to_vec();
+            columns[index] = new;
+            RecordBatch::try_new(schema.clone(), columns).unwrap()
+        })
+        .collect();
+    let mut writer =
+        ArrowWriter::try_new(std::fs::File::create(path).unwrap(), schema, None).unwrap();
+    for batch in &edited {
+        writer.write(batch).unwrap();
+    }
+    writer.close().unwrap();
+}
+
+#[test]
+fn a_nan_frame_timestamp_is_refused_naming_the_frame() {
+    let (_dir, root) = copy_of("video_v30");
+    edit_float_column(
+        &root.join("data/chunk-000/file-000.parquet"),
+        "timestamp",
+        |row, t| {
+            if row == 3 { f64::NAN } else { t }
+        },
+    );
+    let e = open_err(&config(&root), ALOHA);
+    assert_mentions(&e, &["episode 0, frame 3", "timestamp is NaN"]);
+}

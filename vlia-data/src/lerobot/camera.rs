@@ -67,7 +67,7 @@ impl Camera {
                     .iter()
                     .map(|e| video_span(&dataset.root, e, key))
                     .collect::<Result<_>>()?,
-                timestamps: dataset.column(|t| t.f64_scalars("timestamp"))?,
+                timestamps: frame_timestamps(dataset)?,
                 cache: VideoCache::default(),
             },
             other => {
@@ -168,4 +168,27 @@ pub(crate) fn decode_image(bytes: &[u8]) -> std::result::Result<Image, String> {
     let rgb = decoded.to_rgb8();
     let size = ImageSize::new(rgb.width(), rgb.height()).map_err(|e| e.to_string())?;
     Image::new(size, rgb.into_raw()).map_err(|e| e.to_string())
+}
+
+/// The per-frame `timestamp` column, each a finite, non-negative time: a NaN would find
+/// the episode's first frame for every frame it stands for.
+fn frame_timestamps(dataset: &LeRobotDataset) -> Result<Vec<f64>> {
+    let timestamps = dataset.column(|t| t.f64_scalars("timestamp"))?;
+    match timestamps
+        .iter()
+        .position(|t| !(t.is_finite() && *t >= 0.0))
+    {
+        Some(row) => {
+            let (episode, frame) = super::dataset::locate_row(&dataset.episodes, row);
+            Err(DataError::invalid(
+                &dataset.root.join("data"),
+                format!("episode {episode}, frame {frame}"),
+                format!(
+                    "timestamp is {}; it must be a finite time in seconds",
+                    timestamps[row]
+                ),
+            ))
+        }
+        None => Ok(timestamps),
+    }
 }

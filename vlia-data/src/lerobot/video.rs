@@ -136,7 +136,7 @@ impl DecodedVideo {
             })
             .ok_or("the video has no frames")?;
         let gap = (self.pts[nearest] - timestamp).abs();
-        if gap >= TOLERANCE_S {
+        if gap.is_nan() || gap >= TOLERANCE_S {
             return Err(format!(
                 "no frame within {TOLERANCE_S} s of t = {timestamp:.6} s (nearest at {:.6} s)",
                 self.pts[nearest]

@@ -319,3 +319,61 @@ pub fn learning_curves(panels: &[CurvePanel], path: &Path) -> Result<()> {
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }
+
+/// One set of points on a [`table_map`]: positions (metres on the table) drawn as dots,
+/// or as crosses when `cross`.
+pub struct TablePoints<'a> {
+    pub label: &'a str,
+    pub points: &'a [(f64, f64)],
+    pub colour: RGBColor,
+    pub size: u32,
+    pub cross: bool,
+}
+
+/// The table from above (x to the right, y away from the camera, in centimetres) with
+/// each set of points in its colour, later sets drawn over earlier ones.
+pub fn table_map(title: &str, sets: &[TablePoints], path: &Path) -> Result<()> {
+    register_font();
+    let err = plot_error(path);
+    let root = BitMapBackend::new(path, (900, 620)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(-30.0..30.0, -16.0..16.0)
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("x (cm, to the right)")
+        .y_desc("y (cm, away from the camera)")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    let cm = |p: &(f64, f64)| (p.0 * 100.0, p.1 * 100.0);
+    for set in sets {
+        let (colour, size) = (set.colour, set.size);
+        if set.cross {
+            let style = colour.stroke_width(2);
+            chart
+                .draw_series(set.points.iter().map(|p| Cross::new(cm(p), size, style)))
+                .map_err(|e| err(e.to_string()))?
+                .label(set.label)
+                .legend(move |(x, y)| Cross::new((x, y), size, style));
+        } else {
+            chart
+                .draw_series(
+                    set.points
+                        .iter()
+                        .map(|p| Circle::new(cm(p), size, colour.filled())),
+                )
+                .map_err(|e| err(e.to_string()))?
+                .label(set.label)
+                .legend(move |(x, y)| Circle::new((x, y), size.max(3), colour.filled()));
+        }
+    }
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(&err)?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}

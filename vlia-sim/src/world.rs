@@ -44,6 +44,30 @@ pub struct GazeWorld {
 /// Seeds of the two human sources are offset so that they never share a scene.
 const WILD_SEED_OFFSET: u64 = 1 << 32;
 
+/// The first seed of `audience`'s human clips.
+fn human_seed(config: &WorldConfig, audience: Audience) -> u64 {
+    match audience {
+        Audience::HumanWild => config.seed + WILD_SEED_OFFSET,
+        _ => config.seed,
+    }
+}
+
+/// The scene of human clip `i` of `audience` (on-task or in the wild): scene
+/// `i / tasks_per_scene` of the audience's seed range, naming the scene's
+/// `i % tasks_per_scene`-th object (the scene's own target first). With one task per
+/// scene, clip `i` is scene `i`.
+pub fn human_clip_scene(config: &WorldConfig, audience: Audience, i: usize) -> Scene {
+    let first = human_seed(config, audience);
+    let tasks = config.tasks_per_scene.max(1);
+    let scene = Scene::sample(first + (i / tasks) as u64, Split::Id, audience);
+    match i % tasks {
+        0 => scene,
+        task => scene
+            .with_target_for(task % scene.objects.len(), audience, first + i as u64)
+            .unwrap_or(scene),
+    }
+}
+
 impl GazeWorld {
     /// The closed-loop settings of `config`.
     pub fn closed_loop(config: &WorldConfig) -> ClosedLoopConfig {
@@ -76,36 +100,25 @@ impl GazeWorld {
         };
         let total = config.human_on_task_clips + config.human_wild_clips + config.robot_demos;
         let mut done = 0;
-        // Clip `i` of a source: scene `i / tasks_per_scene` of its seed range, naming the
-        // scene's `i % tasks_per_scene`-th object (the scene's own target first), with the
-        // hand, timing and eyes of seed `first + i`. One task per scene: clip `i` is
-        // scene `i`, as before `tasks_per_scene` existed.
-        let tasks = config.tasks_per_scene.max(1);
+        // Clip `i` of a source: the scene of `human_clip_scene`, with the hand, timing and
+        // eyes of seed `first + i`.
         let prepare = |first: u64, i: usize, audience: Audience| -> Result<PreparedClip> {
-            let scene = Scene::sample(first + (i / tasks) as u64, Split::Id, audience);
-            let scene = match i % tasks {
-                0 => scene,
-                task => scene
-                    .with_target_for(task % scene.objects.len(), audience, first + i as u64)
-                    .unwrap_or(scene),
-            };
+            let scene = human_clip_scene(config, audience, i);
             let clip = generate_clip_in(scene, first + i as u64, &camera, &demo_config)?;
             let unified = clip.unified()?;
             Ok(PreparedClip { clip, unified })
         };
         let mut on_task = Vec::with_capacity(config.human_on_task_clips);
         for i in 0..config.human_on_task_clips {
-            on_task.push(prepare(config.seed, i, Audience::HumanOnTask)?);
+            let audience = Audience::HumanOnTask;
+            on_task.push(prepare(human_seed(config, audience), i, audience)?);
             done += 1;
             progress(done, total);
         }
         let mut wild = Vec::with_capacity(config.human_wild_clips);
         for i in 0..config.human_wild_clips {
-            wild.push(prepare(
-                config.seed + WILD_SEED_OFFSET,
-                i,
-                Audience::HumanWild,
-            )?);
+            let audience = Audience::HumanWild;
+            wild.push(prepare(human_seed(config, audience), i, audience)?);
             done += 1;
             progress(done, total);
         }

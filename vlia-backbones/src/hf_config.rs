@@ -90,57 +90,59 @@ const MAX_POSITIONS: usize = 1 << 20;
 /// the image, epsilons and RoPE bases that are not positive and finite.
 fn size_problems(t: &RawText, v: &RawVision, rope_base: f64) -> Vec<String> {
     let mut problems = Vec::new();
-    let mut bounded = |key: &str, value: usize, max: usize| {
+    let sizes = [
+        ("text_config.hidden_size", t.hidden_size, MAX_WIDTH),
+        (
+            "text_config.intermediate_size",
+            t.intermediate_size,
+            4 * MAX_WIDTH,
+        ),
+        (
+            "text_config.num_hidden_layers",
+            t.num_hidden_layers,
+            MAX_DEPTH,
+        ),
+        (
+            "text_config.num_attention_heads",
+            t.num_attention_heads,
+            MAX_HEADS,
+        ),
+        (
+            "text_config.num_key_value_heads",
+            t.num_key_value_heads,
+            MAX_HEADS,
+        ),
+        ("text_config.head_dim", t.head_dim, MAX_WIDTH),
+        ("text_config.vocab_size", t.vocab_size, MAX_VOCAB),
+        (
+            "text_config.max_position_embeddings",
+            t.max_position_embeddings,
+            MAX_POSITIONS,
+        ),
+        ("vision_config.hidden_size", v.hidden_size, MAX_WIDTH),
+        (
+            "vision_config.intermediate_size",
+            v.intermediate_size,
+            4 * MAX_WIDTH,
+        ),
+        (
+            "vision_config.num_hidden_layers",
+            v.num_hidden_layers,
+            MAX_DEPTH,
+        ),
+        (
+            "vision_config.num_attention_heads",
+            v.num_attention_heads,
+            MAX_HEADS,
+        ),
+        ("vision_config.image_size", v.image_size, MAX_IMAGE_SIDE),
+        ("vision_config.patch_size", v.patch_size, MAX_IMAGE_SIDE),
+    ];
+    for (key, value, max) in sizes {
         if value == 0 || value > max {
             problems.push(format!("{key} = {value} (must be 1..={max})"));
         }
-    };
-    bounded("text_config.hidden_size", t.hidden_size, MAX_WIDTH);
-    bounded(
-        "text_config.intermediate_size",
-        t.intermediate_size,
-        4 * MAX_WIDTH,
-    );
-    bounded(
-        "text_config.num_hidden_layers",
-        t.num_hidden_layers,
-        MAX_DEPTH,
-    );
-    bounded(
-        "text_config.num_attention_heads",
-        t.num_attention_heads,
-        MAX_HEADS,
-    );
-    bounded(
-        "text_config.num_key_value_heads",
-        t.num_key_value_heads,
-        MAX_HEADS,
-    );
-    bounded("text_config.head_dim", t.head_dim, MAX_WIDTH);
-    bounded("text_config.vocab_size", t.vocab_size, MAX_VOCAB);
-    bounded(
-        "text_config.max_position_embeddings",
-        t.max_position_embeddings,
-        MAX_POSITIONS,
-    );
-    bounded("vision_config.hidden_size", v.hidden_size, MAX_WIDTH);
-    bounded(
-        "vision_config.intermediate_size",
-        v.intermediate_size,
-        4 * MAX_WIDTH,
-    );
-    bounded(
-        "vision_config.num_hidden_layers",
-        v.num_hidden_layers,
-        MAX_DEPTH,
-    );
-    bounded(
-        "vision_config.num_attention_heads",
-        v.num_attention_heads,
-        MAX_HEADS,
-    );
-    bounded("vision_config.image_size", v.image_size, MAX_IMAGE_SIDE);
-    bounded("vision_config.patch_size", v.patch_size, MAX_IMAGE_SIDE);
+    }
     if v.num_attention_heads > 0 && !v.hidden_size.is_multiple_of(v.num_attention_heads) {
         problems.push(format!(
             "vision_config.hidden_size = {} is not a multiple of vision_config.num_attention_heads = {}",

@@ -416,6 +416,27 @@ fn check_config_refuses_what_train_refuses() {
             vec!["train.batch_size", "GiB", "at most"],
         ),
         (
+            "lora-rank",
+            micro_config(
+                &dir.0,
+                "lora-rank",
+                "\n[train.lora]\nrank = 1000000000\ntargets = [\"decoder_attention\"]\n",
+            ),
+            vec!["lora.rank", "4096"],
+        ),
+        (
+            "wild-clips",
+            micro_config(&dir.0, "wild-clips", "")
+                .replace("human_wild_clips = 1", "human_wild_clips = 100000000"),
+            vec!["human_wild_clips", "100000000"],
+        ),
+        (
+            "euler-steps",
+            micro_config(&dir.0, "euler-steps", "")
+                .replace("horizon = 8\n", "horizon = 8\neuler_steps = 1000000000\n"),
+            vec!["euler_steps", "1000"],
+        ),
+        (
             "dataset-fps",
             micro_config(&dir.0, "dataset-fps", "")
                 + &format!(

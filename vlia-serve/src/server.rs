@@ -178,6 +178,18 @@ async fn accept_loop(listener: TcpListener, shared: Arc<Shared>) {
     }
 }
 
+/// Writes a plain-text HTTP answer and closes the stream (best effort: the client may
+/// already be gone).
+async fn write_plain_answer(stream: &mut TcpStream, status: &str, body: &str) {
+    use tokio::io::AsyncWriteExt;
+    let answer = format!(
+        "HTTP/1.1 {status}\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}\n",
+        body.len() + 1
+    );
+    let _ = stream.write_all(answer.as_bytes()).await;
+    let _ = stream.shutdown().await;
+}
+
 /// Answers plain HTTP itself (true): `GET /healthz` with 200 OK, any other request that
 /// is not a well-formed websocket upgrade with 426 or 400 and the reason; or leaves the
 /// stream untouched for the websocket handshake (false). tungstenite answers neither
@@ -185,7 +197,6 @@ async fn accept_loop(listener: TcpListener, shared: Arc<Shared>) {
 /// closes a bad handshake without a response), so the request head is peeked here and
 /// parsed by `httparse`.
 async fn answer_plain_http(stream: &mut TcpStream) -> bool {
-    use tokio::io::AsyncWriteExt;
     let mut buf = [0u8; 4096];
     let mut seen = 0;
     for _ in 0..50 {
@@ -204,13 +215,7 @@ async fn answer_plain_http(stream: &mut TcpStream) -> bool {
                 let Some((status, body)) = plain_http_answer(&request) else {
                     return false;
                 };
-                let head = format!(
-                    "HTTP/1.1 {status}\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-                    body.len() + 1
-                );
-                let _ = stream.write_all(head.as_bytes()).await;
-                let _ = stream.write_all(format!("{body}\n").as_bytes()).await;
-                let _ = stream.shutdown().await;
+                write_plain_answer(stream, status, &body).await;
                 return true;
             }
             Ok(httparse::Status::Partial) if n < buf.len() => continue,
@@ -219,13 +224,7 @@ async fn answer_plain_http(stream: &mut TcpStream) -> bool {
                 let body = format!(
                     "vlia serve: not an HTTP request ({e}); this is a websocket policy server (openpi's protocol)"
                 );
-                let head = format!(
-                    "HTTP/1.1 400 Bad Request\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-                    body.len() + 1
-                );
-                let _ = stream.write_all(head.as_bytes()).await;
-                let _ = stream.write_all(format!("{body}\n").as_bytes()).await;
-                let _ = stream.shutdown().await;
+                write_plain_answer(stream, "400 Bad Request", &body).await;
                 return true;
             }
         }

@@ -32,8 +32,8 @@ fn main() -> Result<(), String> {
     for i in 0..config.world.robot_demos as u64 {
         let scene = Scene::robot(config.world.seed + i, Split::Id);
         let mut p = make_policy(&setup, &model, &stats, config.model.cot, &device, i);
-        let result =
-            run_episode(&scene, &mut p, &mut renderer, &closed_loop).map_err(|e| e.to_string())?;
+        let result = run_episode(&scene, &mut p, &mut renderer, &closed_loop, false)
+            .map_err(|e| e.to_string())?;
         successes += usize::from(result.success);
         println!(
             "demo scene {i}: {} after {} steps{}",

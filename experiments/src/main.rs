@@ -109,6 +109,20 @@ enum Command {
         /// Override the config's chain-of-thought setting (`--cot false` = w/o CoT).
         #[arg(long)]
         cot: Option<bool>,
+        /// Rollout videos of the first N episodes of each split and N counterfactual pairs
+        /// (overrides `eval.videos`; needs ffmpeg).
+        #[arg(long)]
+        videos: Option<usize>,
+        /// Folder for the videos (default: `<run>/eval/videos`).
+        #[arg(long)]
+        video_dir: Option<PathBuf>,
+        /// Write a Rerun recording (`.rrd`) of the traced episodes: the first of each split,
+        /// or `--videos N` of them (needs the `rerun` feature).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Replace an existing `--record` file.
+        #[arg(long)]
+        force: bool,
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
     },
@@ -232,16 +246,41 @@ enum DatasetCommand {
         /// Camera feature to preview (default: the first camera).
         #[arg(long)]
         image_key: Option<String>,
-        /// Gaze feature (default: `left_eye` when present).
-        #[arg(long)]
-        gaze_key: Option<String>,
-        /// How the gaze feature is stored: centered ([-1, 1]), unit ([0, 1]) or pixels.
-        #[arg(long, default_value = "centered")]
-        gaze_convention: String,
+        #[command(flatten)]
+        gaze: GazeArgs,
         /// Replace an existing `--preview` file.
         #[arg(long)]
         force: bool,
     },
+    /// Write one episode of a LeRobot dataset as a Rerun recording (`.rrd`): every camera,
+    /// the recorded gaze, state and action per dimension, the task (needs the `rerun`
+    /// feature).
+    View {
+        /// The dataset's root (the folder holding `meta/`).
+        path: PathBuf,
+        /// The episode to record.
+        #[arg(long, default_value_t = 0)]
+        episode: usize,
+        /// The recording (default: `<dataset folder>-episode-<K>.rrd` here).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        gaze: GazeArgs,
+        /// Replace an existing `--out` file.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+/// Where a LeRobot dataset keeps its gaze, for the `dataset` commands that read it.
+#[derive(Debug, clap::Args)]
+struct GazeArgs {
+    /// Gaze feature (default: `left_eye` when present).
+    #[arg(long)]
+    gaze_key: Option<String>,
+    /// How the gaze feature is stored: centered ([-1, 1]), unit ([0, 1]) or pixels.
+    #[arg(long, default_value = "centered")]
+    gaze_convention: String,
 }
 
 fn main() -> ExitCode {
@@ -280,8 +319,24 @@ fn main() -> ExitCode {
             checkpoint,
             config,
             cot,
+            videos,
+            video_dir,
+            record,
+            force,
             device,
-        } => commands::eval::run(&registry, &checkpoint, &config, cot, device),
+        } => commands::eval::run(
+            &registry,
+            &checkpoint,
+            &config,
+            cot,
+            device,
+            commands::eval::EvalOutputs {
+                videos,
+                video_dir,
+                record,
+                force,
+            },
+        ),
         Command::Export {
             checkpoint,
             out,
@@ -336,19 +391,37 @@ fn main() -> ExitCode {
                     path,
                     preview,
                     image_key,
-                    gaze_key,
-                    gaze_convention,
+                    gaze,
                     force,
                 },
-        } => parse_gaze_convention(&gaze_convention).and_then(|convention| {
+        } => parse_gaze_convention(&gaze.gaze_convention).and_then(|convention| {
             commands::dataset::info(
                 &path,
                 preview.as_deref(),
                 force,
                 image_key.as_deref(),
-                gaze_key.as_deref(),
+                gaze.gaze_key.as_deref(),
                 convention,
             )
+        }),
+        Command::Dataset {
+            command:
+                DatasetCommand::View {
+                    path,
+                    episode,
+                    out,
+                    gaze,
+                    force,
+                },
+        } => parse_gaze_convention(&gaze.gaze_convention).and_then(|convention| {
+            commands::dataset_view::run(&commands::dataset_view::ViewRequest {
+                path: &path,
+                episode,
+                out,
+                gaze_key: gaze.gaze_key.as_deref(),
+                gaze_convention: convention,
+                force,
+            })
         }),
         Command::Gen {
             config,

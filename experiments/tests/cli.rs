@@ -684,6 +684,82 @@ fn train_then_eval_the_smoke_config() {
     }
     assert!(run.join("eval/eval.json").exists() && run.join("eval/predictions.png").exists());
 
+    // Videos: one per split and a counterfactual pair. A folder that cannot be made
+    // fails the command, naming it, after the numbers are written.
+    let checkpoint = run.join("checkpoints/step_0000040.safetensors");
+    let checkpoint = checkpoint.to_str().unwrap();
+    std::fs::remove_file(run.join("eval/eval.json")).unwrap();
+    std::fs::write(dir.join("blocked"), b"a file where a folder should be").unwrap();
+    let blocked = dir.join("blocked/videos");
+    let video_eval = |videos: &str, extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--config",
+            config,
+            "--checkpoint",
+            checkpoint,
+            "--videos",
+            videos,
+        ];
+        args.extend_from_slice(extra);
+        vlia_in(&dir, &args)
+    };
+    let out = video_eval("1", &["--video-dir", blocked.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("blocked/videos") && err.contains("numbers are written"),
+        "{err}"
+    );
+    assert!(
+        run.join("eval/eval.json").exists(),
+        "the numbers survive a failed video"
+    );
+    let out = video_eval("1", &[]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let videos = run.join("eval/videos");
+    for name in ["id_01.mp4", "lighting_01.mp4", "counterfactual_01.mp4"] {
+        assert!(
+            videos.join(name).is_file(),
+            "{name} missing: {}",
+            text(&out.stdout)
+        );
+    }
+    assert_eq!(
+        text(&out.stdout).matches("video: ").count(),
+        7,
+        "{}",
+        text(&out.stdout)
+    );
+    let out = video_eval("3", &[]);
+    assert!(!out.status.success(), "more videos than trials");
+    assert!(
+        text(&out.stderr).contains("eval.videos"),
+        "{}",
+        text(&out.stderr)
+    );
+    // Without the `rerun` feature, a recording says how to get one.
+    if !cfg!(feature = "rerun") {
+        let out = vlia_in(
+            &dir,
+            &[
+                "eval",
+                "--config",
+                config,
+                "--checkpoint",
+                checkpoint,
+                "--record",
+                "x.rrd",
+            ],
+        );
+        assert!(!out.status.success());
+        assert!(
+            text(&out.stderr).contains("--features rerun"),
+            "{}",
+            text(&out.stderr)
+        );
+    }
+
     // A file that is not a checkpoint is a clear error.
     let out = vlia_in(&dir, &["eval", "--config", config, "--checkpoint", config]);
     assert!(!out.status.success());

@@ -464,3 +464,76 @@ fn exports_are_locked_staged_and_replaced_only_with_force() {
         .collect();
     assert!(left.is_empty(), "left beside the export: {left:?}");
 }
+
+/// `vlia dataset view` writes one episode as a Rerun recording: every frame of the
+/// camera, the recorded gaze, state and action per dimension and the task (read back
+/// with Rerun's decoder); a missing episode is named. Without the `rerun` feature the
+/// command says how to build it and writes nothing.
+#[test]
+fn dataset_view_records_an_episode() {
+    let dir = common::fresh_dir("dataset-view");
+    let (_, out, _) = export(&dir);
+    let human = out.join("human_on_task");
+    let recording = dir.join("episode.rrd");
+    let run = |episode: &str| {
+        Command::new(env!("CARGO_BIN_EXE_vlia"))
+            .args([
+                "dataset",
+                "view",
+                human.to_str().unwrap(),
+                "--episode",
+                episode,
+            ])
+            .args(["--out", recording.to_str().unwrap()])
+            .output()
+            .unwrap()
+    };
+    if !cfg!(feature = "rerun") {
+        let result = run("0");
+        assert!(!result.status.success());
+        let err = String::from_utf8_lossy(&result.stderr);
+        assert!(err.contains("--features rerun"), "{err}");
+        assert!(!recording.exists());
+        return;
+    }
+    let result = run("9");
+    assert!(!result.status.success());
+    assert!(
+        String::from_utf8_lossy(&result.stderr).contains("--episode 9"),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    let result = run("1");
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    #[cfg(feature = "rerun")]
+    {
+        let dataset = vlia_data::lerobot::LeRobotDataset::open(&human).unwrap();
+        let frames = dataset.episodes[1].length;
+        let summary = vlia_eval::recording::summary(&recording).unwrap();
+        let rows = |entity: &str| summary.entities.get(entity).copied().unwrap_or(0);
+        let camera = "/camera/observation.images.head";
+        assert_eq!(rows(camera), frames, "{:?}", summary.entities.keys());
+        assert_eq!(rows(&format!("{camera}/gaze/recorded")), frames);
+        assert_eq!(rows("/task"), 1);
+        let state = summary
+            .entities
+            .keys()
+            .filter(|k| k.starts_with("/state/"))
+            .count();
+        let action = summary
+            .entities
+            .keys()
+            .filter(|k| k.starts_with("/action/"))
+            .count();
+        assert_eq!((state, action), (48, 48), "the 48-D hand layout");
+        assert_eq!(summary.steps, (0..frames as i64).collect());
+    }
+    // An existing recording is replaced only with --force.
+    let again = run("1");
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+}

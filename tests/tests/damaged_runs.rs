@@ -55,6 +55,7 @@ fn options(dir: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions 
         device: Device::flex(),
         progress: ProgressOutput::Hidden,
         threads: 1,
+        on_checkpoint: Default::default(),
     }
 }
 

@@ -24,6 +24,7 @@ eval.trials_id = 2
 eval.trials_ood = 1
 eval.held_out_clips = 1
 eval.counterfactual_scenes = 2
+eval.video_size = 96
 world.image_size = 32
 world.human_on_task_clips = 2
 world.human_wild_clips = 2
@@ -197,6 +198,16 @@ fn the_shipped_ablation_runs_in_miniature() {
         );
     }
     assert!(outcome.root.join("figures/success_rates.png").exists());
+    // The shipped file asks for one rollout video per split and a counterfactual pair;
+    // results.md links each, relative to its own folder.
+    for row in &outcome.rows {
+        assert_eq!(row.videos.error, None, "{}", row.name);
+        assert_eq!(row.videos.files.len(), 5, "{}", row.name);
+        for f in &row.videos.files {
+            let link = f.path.strip_prefix(&outcome.root).unwrap();
+            assert!(f.path.is_file() && table.contains(&format!("]({})", link.display())));
+        }
+    }
 
     // Again: every training is reused and the seeded trials give the same table.
     let again = run(&options(&config, dir.path()), &registry).unwrap();

@@ -62,6 +62,7 @@ fn options(dir: &Path, resume: bool, stop_after: Option<usize>, threads: usize) 
         device: Device::flex(),
         progress: ProgressOutput::Hidden,
         threads,
+        on_checkpoint: Default::default(),
     }
 }
 
@@ -167,6 +168,34 @@ fn interrupted_and_resumed(threads: usize) {
         .unwrap()
         .unwrap();
     assert!(curve.exists());
+}
+
+/// The checkpoint hook runs after every checkpoint, metrics synced: the loss curve a
+/// long run redraws there exists before the run ends.
+#[test]
+fn the_checkpoint_hook_follows_every_checkpoint() {
+    let registry = vlia_embodiments::builtin_registry();
+    let config: ExperimentConfig = parse_config(CONFIG, "hook test", &registry).unwrap();
+    let setup = RunSetup::new(&config, &registry).unwrap();
+    let root = tempfile::tempdir().unwrap();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let record = seen.clone();
+    let mut opts = options(root.path(), false, None, 1);
+    opts.on_checkpoint = vlia_train::CheckpointHook::new(move |dir, step| {
+        let lines = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+        record.lock().unwrap().push((step, lines.lines().count()));
+    });
+    train(&setup, &opts).unwrap();
+    // Every 4 steps, at the end of grounding (3) and pre-training (9), and at the end;
+    // each time with the metrics of every step so far on disk.
+    let expected: Vec<(usize, usize)> = [3, 4, 8, 9, 12, 15].iter().map(|&s| (s, s)).collect();
+    assert_eq!(*seen.lock().unwrap(), expected);
+
+    let refreshed = tempfile::tempdir().unwrap();
+    let mut opts = options(refreshed.path(), false, Some(5), 1);
+    opts.on_checkpoint = vlia_eval::figures::loss_curve_refresh(ProgressOutput::Hidden);
+    train(&setup, &opts).unwrap();
+    assert!(refreshed.path().join("loss_curve.png").is_file());
 }
 
 #[test]

@@ -42,6 +42,37 @@ pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
 /// flushed to disk, then renamed over `path`. Parent directories are created. Something
 /// other than a regular file at `path` is refused (the rename would replace it).
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
+    atomic_write_with(path, |tmp| -> Result<()> {
+        let io_err = |source| CoreError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut file = fs::File::create(tmp).map_err(io_err)?;
+        file.write_all(bytes).map_err(io_err)?;
+        file.sync_all().map_err(io_err)
+    })
+}
+
+/// The temporary a writer of `path` fills before renaming it over `path`
+/// (`.<name>.tmp-<pid>` beside it), which [`remove_stale_temporaries`] knows.
+pub fn temporary_path(path: &Path) -> Result<std::path::PathBuf> {
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| CoreError::invalid(format!("{} is not a file path", path.display())))?;
+    Ok(path.with_file_name(format!(
+        ".{}{TEMPORARY_MARK}{}",
+        file_name.to_string_lossy(),
+        std::process::id()
+    )))
+}
+
+/// [`atomic_write`] for a writer that produces the file itself (e.g. an external
+/// program): `write` is given the temporary path to create, which is renamed over `path`
+/// when it succeeds and removed when it fails.
+pub fn atomic_write_with<E: From<CoreError>>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> std::result::Result<(), E>,
+) -> std::result::Result<(), E> {
     let io_err = |source| CoreError::Io {
         path: path.to_path_buf(),
         source,
@@ -52,26 +83,13 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
     };
     fs::create_dir_all(dir).map_err(io_err)?;
     crate::output_path::check_regular_or_absent(path)?;
-    let file_name = path
-        .file_name()
-        .ok_or_else(|| CoreError::invalid(format!("{} is not a file path", path.display())))?;
-    let tmp = dir.join(format!(
-        ".{}{TEMPORARY_MARK}{}",
-        file_name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut file = fs::File::create(&tmp)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if let Err(source) = result {
+    let tmp = temporary_path(path)?;
+    let result = write(&tmp).and_then(|()| fs::rename(&tmp, path).map_err(|e| io_err(e).into()));
+    if result.is_err() {
         // Best effort: do not leave the temporary behind.
         let _ = fs::remove_file(&tmp);
-        return Err(io_err(source));
     }
-    Ok(())
+    result
 }
 
 #[cfg(test)]

@@ -62,21 +62,31 @@ pub fn trials(setup: &RunSetup, split: Split) -> usize {
     }
 }
 
-/// Runs every trial of `splits`; `on_episode` is called after each episode.
+/// The closed loop of `setup`'s world and evaluation settings, tracing the first
+/// `traced` episodes of each split.
+fn closed_loop_config(setup: &RunSetup, traced: usize) -> ClosedLoopConfig {
+    ClosedLoopConfig {
+        oracle_intention: setup.config.eval.oracle_intention,
+        trace_episodes: traced,
+        ..GazeWorld::closed_loop(&setup.config.world)
+    }
+}
+
+/// Runs every trial of `splits`, keeping the traces of the first `traced` episodes of
+/// each; `on_episode` is called after each episode.
+#[allow(clippy::too_many_arguments)]
 pub fn run_splits(
     setup: &RunSetup,
     model: &Vlia,
     stats: &DatasetStats,
     splits: &[Split],
     cot: bool,
+    traced: usize,
     device: &Device,
     on_episode: &mut dyn FnMut(),
 ) -> Result<Vec<SplitResult>> {
     let config = &setup.config;
-    let closed_loop = ClosedLoopConfig {
-        oracle_intention: config.eval.oracle_intention,
-        ..GazeWorld::closed_loop(&config.world)
-    };
+    let closed_loop = closed_loop_config(setup, traced);
     let mut renderer = GazeWorld::renderer(&config.world)?;
     let mut results = Vec::new();
     for &split in splits {
@@ -104,6 +114,28 @@ pub fn run_splits(
         results.push(result);
     }
     Ok(results)
+}
+
+/// One traced episode of `scene` (e.g. a counterfactual twin), its policy seeded with
+/// `seed`.
+pub fn run_traced(
+    setup: &RunSetup,
+    model: &Vlia,
+    stats: &DatasetStats,
+    scene: &vlia_sim::scene::Scene,
+    cot: bool,
+    seed: u64,
+    device: &Device,
+) -> Result<vlia_sim::eval::EpisodeResult> {
+    let mut renderer = GazeWorld::renderer(&setup.config.world)?;
+    let mut policy = make_policy(setup, model, stats, cot, device, seed);
+    Ok(vlia_sim::eval::run_episode(
+        scene,
+        &mut policy,
+        &mut renderer,
+        &closed_loop_config(setup, 1),
+        true,
+    )?)
 }
 
 /// Success rates, episode lengths and failure reasons per split.

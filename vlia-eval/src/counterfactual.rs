@@ -80,8 +80,27 @@ fn predict_gaze(
     })
 }
 
-/// Runs the test on `eval.counterfactual_scenes` in-distribution scenes with at least two
-/// objects; the changed instruction names the next object after the target.
+/// The first `n` in-distribution scenes (from `eval.seed`'s counterfactual range) with at
+/// least two objects, each with its changed twin: the instruction names the next object
+/// after the target.
+pub fn scene_pairs(setup: &RunSetup, n: usize) -> Vec<(Scene, Scene)> {
+    let first = setup.config.eval.seed + SEED_OFFSET;
+    // Bounded, in case a world never has two objects.
+    (first..first + 20 * n as u64)
+        .map(|seed| Scene::robot(seed, Split::Id))
+        .filter(|s| s.objects.len() >= 2)
+        .take(n)
+        .map(|original| {
+            let other = (original.target + 1) % original.objects.len();
+            let changed = original
+                .with_target(other)
+                .expect("other is an object index");
+            (original, changed)
+        })
+        .collect()
+}
+
+/// Runs the test on `eval.counterfactual_scenes` scene pairs ([`scene_pairs`]).
 pub fn run(
     setup: &RunSetup,
     model: &Vlia,
@@ -93,25 +112,12 @@ pub fn run(
     let cameras = config.world.cameras.as_slice();
     let mut policy = make_policy(setup, model, stats, true, device, config.eval.seed);
     let mut cases = Vec::new();
-    let first = config.eval.seed + SEED_OFFSET;
-    // Draw scenes until enough have two objects (bounded, in case a world never has two).
-    for seed in first..first + 20 * config.eval.counterfactual_scenes as u64 {
-        if cases.len() == config.eval.counterfactual_scenes {
-            break;
-        }
-        let original = Scene::robot(seed, Split::Id);
-        if original.objects.len() < 2 {
-            continue;
-        }
-        let other = (original.target + 1) % original.objects.len();
-        let changed = original
-            .with_target(other)
-            .expect("other is an object index");
+    for (original, changed) in scene_pairs(setup, config.eval.counterfactual_scenes) {
         let objects = projections(&original, &renderer);
         let gaze_original = predict_gaze(&mut policy, &original, &mut renderer, cameras)?;
         let gaze_changed = predict_gaze(&mut policy, &changed, &mut renderer, cameras)?;
         cases.push(CounterfactualCase {
-            followed: nearest_candidate(gaze_changed, &objects) == Some(other),
+            followed: nearest_candidate(gaze_changed, &objects) == Some(changed.target),
             original,
             changed,
             gaze_original,

@@ -7,13 +7,13 @@ use std::sync::Once;
 
 use plotters::prelude::*;
 
-use vlia_train::Phase;
 use vlia_train::error::{Result, RunError};
 use vlia_train::metrics_log::{self, StepRecord};
+use vlia_train::{CheckpointHook, Phase, ProgressOutput};
 
 static FONT: Once = Once::new();
 
-fn register_font() {
+pub(crate) fn register_font() {
     FONT.call_once(|| {
         // The bundled font is a valid TTF; failure would only mean unlabelled charts.
         let _ = plotters::style::register_font(
@@ -54,6 +54,22 @@ pub fn draw_run_loss_curve(run_dir: &Path) -> Result<Option<std::path::PathBuf>>
     let path = run_dir.join("loss_curve.png");
     loss_curve(&records, &path)?;
     Ok(Some(path))
+}
+
+/// A checkpoint hook that redraws `<run>/loss_curve.png` after every checkpoint, so a
+/// long run can be looked at before it ends. A chart that cannot be drawn is said once;
+/// the training goes on.
+pub fn loss_curve_refresh(progress: ProgressOutput) -> CheckpointHook {
+    let warned = std::sync::atomic::AtomicBool::new(false);
+    CheckpointHook::new(move |run_dir, step| {
+        if let Err(e) = draw_run_loss_curve(run_dir)
+            && !warned.swap(true, std::sync::atomic::Ordering::Relaxed)
+        {
+            progress.say(&format!(
+                "step {step}: the loss curve was not redrawn ({e}); training goes on"
+            ));
+        }
+    })
 }
 
 /// Total, action and intention losses against the step, with the starts of pre- and

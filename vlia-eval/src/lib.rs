@@ -8,7 +8,10 @@ pub mod figures;
 pub mod interval;
 pub mod offline;
 pub mod prediction_figure;
+pub mod recording;
 pub mod report;
+pub mod rollout_recording;
 pub mod significance;
+pub mod video;
 
-pub use report::{EvalOptions, EvalReport, evaluate};
+pub use report::{EvalOptions, EvalReport, evaluate, evaluate_with_rollouts};

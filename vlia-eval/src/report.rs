@@ -16,6 +16,8 @@ use crate::closed_loop::{self, SplitSummary, TransferSummary};
 use crate::counterfactual::{self, CounterfactualSummary};
 use crate::offline::{self, OfflineMetrics};
 use crate::prediction_figure;
+use crate::video::{CounterfactualRollout, Rollouts};
+use vlia_sim::eval::SplitResult;
 
 /// What to evaluate and where to put figures.
 #[derive(Clone, Debug)]
@@ -55,6 +57,18 @@ pub fn evaluate(
     stats: &DatasetStats,
     options: &EvalOptions,
 ) -> Result<EvalReport> {
+    Ok(evaluate_with_rollouts(setup, model, stats, options, 0)?.0)
+}
+
+/// Evaluates `model` and keeps, for videos, the first `videos` episodes of each split
+/// and `videos` counterfactual scenes played out under both instructions.
+pub fn evaluate_with_rollouts(
+    setup: &RunSetup,
+    model: &Vlia,
+    stats: &DatasetStats,
+    options: &EvalOptions,
+    videos: usize,
+) -> Result<(EvalReport, Rollouts)> {
     let started = Instant::now();
     let device = &options.device;
     let mut held_out = offline::held_out_world(setup)?;
@@ -87,6 +101,7 @@ pub fn evaluate(
         stats,
         splits,
         options.cot,
+        videos,
         device,
         &mut || {
             // Called when each episode starts, and once more after each split.
@@ -121,7 +136,46 @@ pub fn evaluate(
             &cases,
         )?;
     }
-    Ok(EvalReport {
+    let mut rollouts = Rollouts {
+        splits: results
+            .iter()
+            .map(|r| SplitResult {
+                split: r.split,
+                successes: r.episodes.iter().take(videos).filter(|e| e.success).count(),
+                episodes: r.episodes.iter().take(videos).cloned().collect(),
+            })
+            .collect(),
+        counterfactual: Vec::new(),
+    };
+    if videos > 0 && robot_skipped.is_none() {
+        for (k, (original, changed)) in counterfactual::scene_pairs(setup, videos)
+            .iter()
+            .enumerate()
+        {
+            let seed = setup.config.eval.seed + k as u64;
+            rollouts.counterfactual.push(CounterfactualRollout {
+                original: closed_loop::run_traced(
+                    setup,
+                    model,
+                    stats,
+                    original,
+                    options.cot,
+                    seed,
+                    device,
+                )?,
+                changed: closed_loop::run_traced(
+                    setup,
+                    model,
+                    stats,
+                    changed,
+                    options.cot,
+                    seed,
+                    device,
+                )?,
+            });
+        }
+    }
+    let report = EvalReport {
         cot: options.cot,
         oracle_intention: setup.config.eval.oracle_intention,
         offline: offline_metrics,
@@ -130,7 +184,8 @@ pub fn evaluate(
         counterfactual,
         robot_skipped,
         seconds: started.elapsed().as_secs_f64(),
-    })
+    };
+    Ok((report, rollouts))
 }
 
 impl EvalReport {

@@ -11,6 +11,7 @@ use vlia_embodiments::aloha::Aloha;
 use crate::render::Renderer;
 use crate::scene::{Scene, Split};
 use crate::sim::{Outcome, RobotSim, SimConfig, check_chunk};
+use crate::trace::{ChunkQuery, EpisodeTrace, TraceStep};
 use crate::wrist_camera::{WristCamera, render_wrist_views};
 
 /// Settings of closed-loop episodes.
@@ -27,6 +28,9 @@ pub struct ClosedLoopConfig {
     pub oracle_intention: bool,
     /// Wrist cameras the policy sees besides the head camera.
     pub cameras: Vec<WristCamera>,
+    /// Episodes of each split, from the first, that keep an [`EpisodeTrace`] (for videos
+    /// and recordings).
+    pub trace_episodes: usize,
 }
 
 impl Default for ClosedLoopConfig {
@@ -37,6 +41,7 @@ impl Default for ClosedLoopConfig {
             sim: SimConfig::default(),
             oracle_intention: false,
             cameras: Vec::new(),
+            trace_episodes: 0,
         }
     }
 }
@@ -69,6 +74,8 @@ pub struct EpisodeResult {
     pub closest_approach_m: f64,
     /// Every gaze the policy predicted, with the oracle of that frame.
     pub intention: Vec<IntentionRecord>,
+    /// Every step, where it was asked for.
+    pub trace: Option<EpisodeTrace>,
 }
 
 /// The episodes of one split.
@@ -142,12 +149,31 @@ pub fn observe(
     })
 }
 
-/// Runs one episode of `scene` under `policy`.
+fn trace_step(sim: &RobotSim) -> Result<TraceStep> {
+    let pinch = |hand| {
+        sim.aloha()
+            .gripper_in_world(sim.state(), hand)
+            .map(|(pose, _)| Point3::from(pose.translation.vector))
+    };
+    Ok(TraceStep {
+        bodies: sim.bodies(),
+        state: sim.state().to_vec(),
+        pinch: [
+            pinch(vlia_core::Hand::Left)?,
+            pinch(vlia_core::Hand::Right)?,
+        ],
+        target: sim.object_positions()[sim.scene().target],
+        holds_target: sim.holds_target(),
+    })
+}
+
+/// Runs one episode of `scene` under `policy`, keeping its [`EpisodeTrace`] when `traced`.
 pub fn run_episode(
     scene: &Scene,
     policy: &mut dyn Policy,
     renderer: &mut Renderer,
     config: &ClosedLoopConfig,
+    traced: bool,
 ) -> Result<EpisodeResult> {
     if config.execute_steps == 0 {
         return Err(CoreError::invalid("execute_steps must be at least 1"));
@@ -161,6 +187,16 @@ pub fn run_episode(
     let mut intention = Vec::new();
     let mut grasped_target = false;
     let mut closest_approach_m = sim.pinch_to_target()?;
+    let mut trace = if traced {
+        Some(EpisodeTrace {
+            scene: scene.clone(),
+            steps: vec![trace_step(&sim)?],
+            queries: Vec::new(),
+            actions: Vec::new(),
+        })
+    } else {
+        None
+    };
     while *sim.outcome() == Outcome::Running {
         if sim.steps() >= config.max_steps {
             sim.fail("ran out of steps");
@@ -180,8 +216,20 @@ pub fn run_episode(
                 oracle: oracle_intention(&sim, renderer),
             });
         }
+        if let Some(trace) = &mut trace {
+            trace.queries.push(ChunkQuery {
+                step: sim.steps(),
+                gaze: output.gaze,
+                given_intention: observation.intention,
+                actions: output.actions.clone(),
+            });
+        }
         for action in output.actions.iter().take(config.execute_steps) {
             sim.step(action)?;
+            if let Some(trace) = &mut trace {
+                trace.actions.push(action.clone());
+                trace.steps.push(trace_step(&sim)?);
+            }
             if !grasped_target {
                 closest_approach_m = closest_approach_m.min(sim.pinch_to_target()?);
             }
@@ -203,6 +251,7 @@ pub fn run_episode(
         grasped_target,
         closest_approach_m,
         intention,
+        trace,
     })
 }
 
@@ -221,7 +270,14 @@ pub fn evaluate_split(
     for i in 0..trials {
         let scene = Scene::robot(seed + i as u64, split);
         let mut policy = make_policy(&scene)?;
-        episodes.push(run_episode(&scene, policy.as_mut(), renderer, config)?);
+        let traced = i < config.trace_episodes;
+        episodes.push(run_episode(
+            &scene,
+            policy.as_mut(),
+            renderer,
+            config,
+            traced,
+        )?);
     }
     let successes = episodes.iter().filter(|e| e.success).count();
     Ok(SplitResult {

@@ -23,6 +23,7 @@ pub mod scene;
 pub mod sim;
 pub mod sources;
 pub mod steering;
+pub mod trace;
 pub mod world;
 pub mod world_preview;
 pub mod wrist_camera;

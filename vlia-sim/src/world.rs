@@ -77,6 +77,7 @@ impl GazeWorld {
             sim: SimConfig::default(),
             oracle_intention: false,
             cameras: config.cameras.clone(),
+            trace_episodes: 0,
         }
     }
 

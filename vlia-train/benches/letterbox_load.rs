@@ -115,6 +115,7 @@ fn run(setup: &RunSetup) -> f64 {
             device: Device::flex(),
             progress: ProgressOutput::Hidden,
             threads: 1,
+            on_checkpoint: Default::default(),
         },
     )
     .expect("the bench config trains");

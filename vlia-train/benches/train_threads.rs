@@ -60,6 +60,7 @@ fn run(setup: &RunSetup, threads: usize, batch: usize) -> f64 {
             device: Device::flex(),
             progress: ProgressOutput::Hidden,
             threads,
+            on_checkpoint: Default::default(),
         },
     )
     .expect("the bench config trains");

@@ -251,6 +251,13 @@ pub struct EvalConfig {
     /// held) placed as the CoT tokens instead of the predicted ones: the upper bound of
     /// what intention can do for the action expert.
     pub oracle_intention: bool,
+    /// Rollout videos: the first `videos` episodes of each split, and as many
+    /// counterfactual pairs side by side, as MP4s with the intention drawn in (needs
+    /// `ffmpeg`); 0 for none. `vlia eval --videos N` sets it.
+    pub videos: usize,
+    /// Side of the videos' frames in pixels: the head camera is rendered again at this
+    /// size, so the picture is sharper than the model's input.
+    pub video_size: u32,
 }
 
 impl Default for EvalConfig {
@@ -263,6 +270,8 @@ impl Default for EvalConfig {
             counterfactual_scenes: 20,
             use_ema: true,
             oracle_intention: false,
+            videos: 0,
+            video_size: 256,
         }
     }
 }
@@ -652,6 +661,11 @@ impl TrainConfig {
     }
 }
 
+/// Bounds of `eval.video_size`: text needs about 100 pixels, and a frame larger than
+/// 2048 pixels a side costs more to render than the episode it shows.
+pub const MIN_VIDEO_SIZE: u32 = 96;
+pub const MAX_VIDEO_SIZE: u32 = 2048;
+
 impl EvalConfig {
     /// The scene seeds evaluation draws: `seed` on, as many as the larger split.
     pub fn scene_seeds(&self) -> std::ops::Range<u64> {
@@ -669,6 +683,23 @@ impl EvalConfig {
         c.at_least("trials_id", self.trials_id, 1);
         c.at_least("trials_ood", self.trials_ood, 1);
         c.at_least("held_out_clips", self.held_out_clips, 1);
+        c.check(
+            (MIN_VIDEO_SIZE..=MAX_VIDEO_SIZE).contains(&self.video_size),
+            "video_size",
+            || {
+                format!(
+                    "must be in [{MIN_VIDEO_SIZE}, {MAX_VIDEO_SIZE}] pixels, got {}",
+                    self.video_size
+                )
+            },
+        );
+        let most = self.trials_id.max(self.trials_ood);
+        c.check(self.videos <= most, "videos", || {
+            format!(
+                "{} videos per split, but no split has more than {most} episodes (trials_id, trials_ood)",
+                self.videos
+            )
+        });
     }
 }
 

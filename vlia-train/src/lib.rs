@@ -31,7 +31,7 @@ pub use preflight::{Preflight, preflight};
 pub use progress::ProgressOutput;
 pub use run_setup::RunSetup;
 pub use trained_policy::TrainedPolicy;
-pub use trainer::{TrainOptions, TrainOutcome, train};
+pub use trainer::{CheckpointHook, TrainOptions, TrainOutcome, train};
 
 /// The README's examples, compiled by `cargo test --doc`.
 #[cfg(doctest)]

@@ -45,6 +45,38 @@ pub struct TrainOptions {
     /// Threads that compute each step (data-parallel shards of the batch, see
     /// `training::data_parallel`); 1 = the single-threaded path.
     pub threads: usize,
+    /// Called after every checkpoint, once `metrics.jsonl` is synced (e.g. to redraw
+    /// the loss curve of a long run before it ends).
+    pub on_checkpoint: CheckpointHook,
+}
+
+/// Something to do after each checkpoint, given the run folder and the step. What it
+/// does cannot stop the training: its failures are the caller's to report.
+#[derive(Clone, Default)]
+pub struct CheckpointHook(Option<std::sync::Arc<HookFn>>);
+
+type HookFn = dyn Fn(&std::path::Path, usize) + Send + Sync;
+
+impl CheckpointHook {
+    pub fn new(hook: impl Fn(&std::path::Path, usize) + Send + Sync + 'static) -> Self {
+        CheckpointHook(Some(std::sync::Arc::new(hook)))
+    }
+
+    fn call(&self, run_dir: &std::path::Path, step: usize) {
+        if let Some(hook) = &self.0 {
+            hook(run_dir, step);
+        }
+    }
+}
+
+impl std::fmt::Debug for CheckpointHook {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "CheckpointHook(set)"
+        } else {
+            "CheckpointHook(none)"
+        })
+    }
 }
 
 /// What a training produced.
@@ -317,6 +349,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
             checkpoint::save(&path, &meta, &model, ema.as_ref(), optim)?;
             prune(&dir, last_checkpoint.as_deref(), train)?;
             last_checkpoint = Some(path);
+            options.on_checkpoint.call(&options.out_dir, step);
         }
     }
     bar.finish_and_clear();

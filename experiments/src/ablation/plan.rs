@@ -50,8 +50,15 @@ fn fnv1a(text: &str) -> u64 {
     })
 }
 
+/// What identifies a training: the config without `[eval]`, which changes nothing a
+/// training does (left out rather than defaulted, so that a new evaluation setting does
+/// not rename every shared pre-training folder).
 fn key(config: &ExperimentConfig) -> Result<String> {
-    serde_json::to_string(config).map_err(|e| RunError::Invalid(e.to_string()))
+    let mut value = serde_json::to_value(config).map_err(|e| RunError::Invalid(e.to_string()))?;
+    if let Some(table) = value.as_object_mut() {
+        table.remove("eval");
+    }
+    Ok(value.to_string())
 }
 
 /// Settings that change nothing about the weights training produces.

@@ -107,7 +107,8 @@ fn describe(v: &VariantResult) -> String {
     )
 }
 
-fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
+/// `results.md`; links are relative to `root`, the folder it is written in.
+fn markdown(results: &AblationResults, config: &AblationConfig, root: &Path) -> String {
     let mut s = format!(
         "# Ablation `{}` (preset `{}`)\n\n{}\n\nFinished {} on {}; wall time {:.1} min with {} run(s) at a time (trainings and evaluations, world generation included).\n\n",
         results.name,
@@ -224,6 +225,29 @@ fn markdown(results: &AblationResults, config: &AblationConfig) -> String {
             v.figure_dir.join("predictions.png").display()
         ));
     }
+    let with_videos: Vec<_> = results
+        .variants
+        .iter()
+        .filter(|v| !v.videos.files.is_empty() || v.videos.error.is_some())
+        .collect();
+    if !with_videos.is_empty() {
+        s.push_str("\nRollout videos (`eval.videos`; the yellow ring is the predicted intention, the cyan square the named object, magenta / orange the left / right gripper's path and the chunk ahead; docs/evaluation.md):\n\n");
+        for v in with_videos {
+            let links: Vec<String> = v
+                .videos
+                .files
+                .iter()
+                .map(|f| {
+                    let link = f.path.strip_prefix(root).unwrap_or(&f.path);
+                    format!("[{}]({})", f.label, link.display())
+                })
+                .collect();
+            match &v.videos.error {
+                Some(e) => s.push_str(&format!("- **{}**: not written: {e}\n", v.name)),
+                None => s.push_str(&format!("- **{}**: {}\n", v.name, links.join(", "))),
+            }
+        }
+    }
     s.push_str("\nTrainings (shared where variants share a phase; each folder has `metrics.jsonl` and `loss_curve.png`):\n\n| run | used by | steps | wall time |\n|---|---|---|---|\n");
     for t in &results.trainings {
         s.push_str(&format!(
@@ -263,7 +287,7 @@ pub fn write(
     };
     let md_path = root.join("results.md");
     let json_path = root.join("results.json");
-    vlia_core::io::atomic_write(&md_path, markdown(&results, config).as_bytes())?;
+    vlia_core::io::atomic_write(&md_path, markdown(&results, config, root).as_bytes())?;
     let json = serde_json::to_vec_pretty(&results).map_err(|e| RunError::Invalid(e.to_string()))?;
     vlia_core::io::atomic_write(&json_path, &json)?;
     let bars: Vec<(String, Vec<RateBar>)> = rows

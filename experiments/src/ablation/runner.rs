@@ -21,7 +21,8 @@ use crate::ablation::results::{self, JobTiming};
 use crate::ablation::scheduler::run_tasks;
 use crate::ablation::variant::{VariantResult, VariantSummary};
 use vlia_eval::closed_loop::TABLE_SPLITS;
-use vlia_eval::{EvalOptions, evaluate};
+use vlia_eval::video::{self, VideoOutcome};
+use vlia_eval::{EvalOptions, evaluate_with_rollouts};
 use vlia_train::checkpoint;
 use vlia_train::error::{Result, RunError};
 use vlia_train::phase::total_steps;
@@ -124,6 +125,7 @@ fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Re
             device: options.device.clone(),
             progress: options.progress.clone(),
             threads: options.threads,
+            on_checkpoint: vlia_eval::figures::loss_curve_refresh(options.progress.clone()),
         },
     )?;
     vlia_eval::figures::draw_run_loss_curve(&job.dir)?;
@@ -150,7 +152,7 @@ fn evaluate_variant(
     let setup = RunSetup::new(&variant.config, registry)?;
     let figure_dir = root.join("variants").join(slug(&variant.name));
     std::fs::create_dir_all(&figure_dir).map_err(|e| RunError::file(&figure_dir, e))?;
-    let report = evaluate(
+    let (report, rollouts) = evaluate_with_rollouts(
         &setup,
         &weights.model,
         &weights.stats,
@@ -161,9 +163,20 @@ fn evaluate_variant(
             figure_dir: Some(figure_dir.clone()),
             progress: options.progress.clone(),
         },
+        variant.config.eval.videos,
     )?;
     let json = serde_json::to_vec_pretty(&report).map_err(|e| RunError::Invalid(e.to_string()))?;
     vlia_core::io::atomic_write(&figure_dir.join("eval.json"), &json)?;
+    // The numbers are written; a video that cannot be is said in the table, not fatal.
+    let videos = match variant.config.eval.videos {
+        0 => VideoOutcome::default(),
+        _ => video::write_or_report(
+            &rollouts,
+            &variant.config,
+            &figure_dir.join("videos"),
+            &options.progress,
+        ),
+    };
     Ok(VariantResult {
         name: variant.name.clone(),
         config: variant.config.clone(),
@@ -172,6 +185,7 @@ fn evaluate_variant(
         figure_dir,
         summary: VariantSummary::of(&variant.config, &report),
         report,
+        videos,
     })
 }
 
@@ -193,6 +207,18 @@ pub fn run(options: &AblationOptions, registry: &Registry) -> Result<AblationOut
         .clone()
         .unwrap_or_else(|| config.ablation.output_dir.clone());
     let root = output_dir.join(format!("{}-{preset_name}", slug(&config.ablation.name)));
+    // Videos are a view of the table, not part of it: without ffmpeg the table runs
+    // without them, and says so before the work.
+    if variants.iter().any(|(_, c, _)| c.eval.videos > 0)
+        && let Err(e) = video::encoder::check_ffmpeg()
+    {
+        options
+            .progress
+            .say(&format!("no rollout videos in this table: {e}"));
+        for (_, c, _) in &mut variants {
+            c.eval.videos = 0;
+        }
+    }
     let plan = plan(&root, &variants)?;
     options.progress.say(&format!(
         "ablation `{}` ({preset_name}): {} variants, {} pre-training(s), {} post-training(s), {} at a time -> {}",

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 use vlia_eval::EvalReport;
 use vlia_eval::closed_loop::SplitSummary;
+use vlia_eval::video::VideoOutcome;
 use vlia_heads::config::IntentionDecode;
 use vlia_sim::human_demo::ClipPhase;
 use vlia_train::config::ExperimentConfig;
@@ -27,6 +28,9 @@ pub struct VariantResult {
     pub report: EvalReport,
     /// The headline figures, flat, for scripts.
     pub summary: VariantSummary,
+    /// Rollout videos (`eval.videos`), or why they are missing.
+    #[serde(default)]
+    pub videos: VideoOutcome,
 }
 
 /// A variant's headline figures; `null` where one does not apply (no intention head,

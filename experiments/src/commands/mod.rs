@@ -4,6 +4,7 @@ pub mod ablate;
 pub mod check_config;
 pub mod curves;
 pub mod dataset;
+pub mod dataset_view;
 pub mod embodiments;
 pub mod eval;
 pub mod eval_scripted;

@@ -26,6 +26,7 @@ pub fn run(
             device: device.device().map_err(|e| e.to_string())?,
             progress: ProgressOutput::Terminal,
             threads,
+            on_checkpoint: vlia_eval::figures::loss_curve_refresh(ProgressOutput::Terminal),
         },
     )
     .map_err(|e| e.to_string())?;

@@ -496,6 +496,16 @@ fn dataset_view_records_an_episode() {
         assert!(!recording.exists());
         return;
     }
+    let not_a_dataset = Command::new(env!("CARGO_BIN_EXE_vlia"))
+        .args(["dataset", "view", out.to_str().unwrap(), "--out"])
+        .arg(dir.join("not.rrd"))
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&not_a_dataset.stderr).contains("not a LeRobot dataset"),
+        "{}",
+        String::from_utf8_lossy(&not_a_dataset.stderr)
+    );
     let result = run("9");
     assert!(!result.status.success());
     assert!(

@@ -14,7 +14,7 @@ pub const ENABLED: bool = cfg!(feature = "rerun");
 /// The error of a build without the `rerun` feature.
 pub fn not_built(what: &str) -> RunError {
     RunError::Invalid(format!(
-        "{what} writes a Rerun recording, and this vlia was built without them: rebuild with `cargo build --release -p experiments --features rerun` (Rerun's crates add several minutes to a cold build; docs/evaluation.md)"
+        "{what} writes a Rerun recording, and this vlia was built without them: rebuild with `cargo build --release -p experiments --features rerun` (Rerun's crates make a cold build 15-20 minutes longer on two cores; docs/performance.md)"
     ))
 }
 

@@ -32,6 +32,12 @@ pub fn run(request: &ViewRequest<'_>) -> Result<(), String> {
         PathBuf::from(format!("{name}-episode-{}.rrd", request.episode))
     });
     check_output_file(&out, "--out", &[path], request.force).map_err(|e| e.to_string())?;
+    if !path.join("meta/info.json").is_file() {
+        return Err(format!(
+            "{}: not a LeRobot dataset (no meta/info.json); `vlia dataset view` records LeRobot v2.1 / v3.0 datasets (GazeVLA HDF5 clips: `vlia dataset info` describes them)",
+            path.display()
+        ));
+    }
     let dataset = LeRobotDataset::open(path).map_err(|e| e.to_string())?;
     let episode = dataset.episodes.get(request.episode).ok_or_else(|| {
         format!(

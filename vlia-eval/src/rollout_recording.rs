@@ -24,7 +24,7 @@ pub fn record(rollouts: &Rollouts, world: &WorldConfig, path: &Path) -> Result<P
     use vlia_sim::world::GazeWorld;
 
     use crate::recording::Recording;
-    use crate::video::overlay;
+    use crate::video::{self, overlay};
 
     let recording = Recording::create(path, "vlia eval")?;
     let mut renderer = GazeWorld::renderer(world)?;
@@ -34,15 +34,12 @@ pub fn record(rollouts: &Rollouts, world: &WorldConfig, path: &Path) -> Result<P
     let mut episodes: Vec<(String, &EpisodeResult)> = Vec::new();
     for split in &rollouts.splits {
         for (i, e) in split.episodes.iter().enumerate() {
-            episodes.push((format!("{}_{:02}", split.split.name(), i + 1), e));
+            episodes.push((video::episode_name(split.split, i), e));
         }
     }
     for (i, pair) in rollouts.counterfactual.iter().enumerate() {
-        episodes.push((format!("counterfactual_{:02}/given", i + 1), &pair.original));
-        episodes.push((
-            format!("counterfactual_{:02}/changed", i + 1),
-            &pair.changed,
-        ));
+        episodes.push((format!("{}/given", video::pair_name(i)), &pair.original));
+        episodes.push((format!("{}/changed", video::pair_name(i)), &pair.changed));
     }
     for (root, result) in episodes {
         let Some(trace) = &result.trace else {

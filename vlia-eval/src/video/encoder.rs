@@ -126,42 +126,43 @@ fn encode(
         return Err(bad(format!("the frame rate must be positive, got {fps}")));
     }
     let mut encoding = Encoding::start(target, size, fps)?;
-    let mut write_error = None;
-    let mut count = 0;
+    let (mut count, mut write_error, mut stopped) = (0, None, None);
     for frame in frames {
-        // A frame that cannot be made stops the video; ffmpeg is still waited for.
+        // A frame that cannot be made stops the video; ffmpeg is still waited for below.
         let frame = match frame {
             Ok(f) if f.size() == size => f,
             Ok(f) => {
-                let _ = encoding.finish(named, None);
-                return Err(bad(format!(
+                stopped = Some(bad(format!(
                     "frame {count} is {}x{}, the video {}x{}: every frame has one size",
                     f.size().width,
                     f.size().height,
                     size.width,
                     size.height
                 )));
+                break;
             }
             Err(e) => {
-                let _ = encoding.finish(named, None);
-                return Err(e);
+                stopped = Some(e);
+                break;
             }
         };
-        let Some(stdin) = encoding.stdin.as_mut() else {
-            break;
-        };
-        if let Err(e) = stdin.write_all(frame.data()) {
-            write_error = Some(e);
-            break;
+        match encoding.stdin.as_mut().map(|s| s.write_all(frame.data())) {
+            Some(Ok(())) => count += 1,
+            Some(Err(e)) => {
+                write_error = Some(e);
+                break;
+            }
+            None => break,
         }
-        count += 1;
     }
-    if count == 0 && write_error.is_none() {
-        let _ = encoding.finish(named, None);
-        return Err(bad("a video needs at least one frame".into()));
+    if stopped.is_none() && count == 0 && write_error.is_none() {
+        stopped = Some(bad("a video needs at least one frame".into()));
     }
-    encoding.finish(named, write_error)?;
-    Ok(count)
+    let finished = encoding.finish(named, write_error);
+    match stopped {
+        Some(e) => Err(e),
+        None => finished.map(|()| count),
+    }
 }
 
 /// Encodes `frames` straight into `target` (no temporary): for special targets such as

@@ -47,6 +47,17 @@ pub struct VideoOutcome {
     pub error: Option<String>,
 }
 
+/// The name of a split's `k`-th traced episode (from 0) in file names and recordings:
+/// `id_01`, `ood_position_02`, ...
+pub fn episode_name(split: vlia_sim::scene::Split, k: usize) -> String {
+    format!("{}_{:02}", split.name(), k + 1)
+}
+
+/// The name of the `k`-th counterfactual pair (from 0): `counterfactual_01`, ...
+pub fn pair_name(k: usize) -> String {
+    format!("counterfactual_{:02}", k + 1)
+}
+
 fn outcome_word(result: &EpisodeResult) -> &'static str {
     if result.success { "success" } else { "failure" }
 }
@@ -94,7 +105,7 @@ pub fn write(
                 outcome_word(result)
             );
             let rollout = traced(result, format!("{}, episode {}", split.split.name(), i + 1))?;
-            let path = dir.join(format!("{}_{:02}.mp4", split.split.name(), i + 1));
+            let path = dir.join(format!("{}.mp4", episode_name(split.split, i)));
             let steps = rollout.trace.steps.len();
             let frames = encoder::write_mp4(
                 &path,
@@ -114,7 +125,7 @@ pub fn write(
         let left = traced(&pair.original, "instruction as given".into())?;
         let right = traced(&pair.changed, "instruction changed".into())?;
         let steps = left.trace.steps.len().max(right.trace.steps.len());
-        let path = dir.join(format!("counterfactual_{:02}.mp4", i + 1));
+        let path = dir.join(format!("{}.mp4", pair_name(i)));
         let frames = encoder::write_mp4(
             &path,
             drawer.pair_size(),

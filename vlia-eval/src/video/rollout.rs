@@ -33,6 +33,8 @@ pub struct Rollout<'a> {
 pub struct FrameDrawer {
     renderer: Renderer,
     aloha: Aloha,
+    /// The head camera's pose, inverted once: every overlay point is projected with it.
+    camera_from_world: nalgebra::Isometry3<f64>,
     side: u32,
     /// Model-image pixels to video pixels (the camera's intrinsics scale with the side).
     gaze_scale: f32,
@@ -46,9 +48,11 @@ impl FrameDrawer {
                 "eval.video_size must be even (H.264 frames), got {side}"
             )));
         }
+        let aloha = Aloha::new(LayoutKind::ZeroPad);
         Ok(FrameDrawer {
             renderer: Renderer::new(ImageSize::new(side, side)?, fov_deg)?,
-            aloha: Aloha::new(LayoutKind::ZeroPad),
+            camera_from_world: aloha.rig().world_from_camera.inverse(),
+            aloha,
             side,
             gaze_scale: side as f32 / world_side as f32,
         })
@@ -68,8 +72,9 @@ impl FrameDrawer {
     }
 
     fn project(&self, p: Point3<f64>) -> Option<GazePoint> {
-        let camera_from_world = self.aloha.rig().world_from_camera.inverse();
-        self.renderer.intrinsics().project(&(camera_from_world * p))
+        self.renderer
+            .intrinsics()
+            .project(&(self.camera_from_world * p))
     }
 
     /// The pinch points a chunk's joint targets would put each gripper at.

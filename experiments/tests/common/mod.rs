@@ -123,6 +123,34 @@ pub fn lerobot_python() -> PathBuf {
     )
 }
 
+/// The lerobot venv with gym-aloha added (LeRobot's own simulation extra), for writing
+/// gym-aloha demonstrations with lerobot's writer.
+#[allow(dead_code)]
+pub fn lerobot_gym_aloha_python() -> PathBuf {
+    venv_python(
+        "VLIA_LEROBOT_VENV",
+        "lerobot",
+        "import lerobot.datasets.lerobot_dataset, gym_aloha",
+        &["lerobot==0.4.4", "gym-aloha==0.1.5"],
+    )
+}
+
+/// The venv that runs gym-aloha episodes against `vlia serve`: gym-aloha (MuJoCo,
+/// dm_control) and openpi-client, whose numpy < 2 the simulation accepts.
+#[allow(dead_code)]
+pub fn gym_aloha_python() -> PathBuf {
+    venv_python(
+        "VLIA_GYM_ALOHA_VENV",
+        "gym-aloha",
+        "import gym_aloha, openpi_client.websocket_client_policy",
+        &[
+            "gym-aloha==0.1.5",
+            "openpi-client==0.1.2",
+            "typing_extensions",
+        ],
+    )
+}
+
 /// A `vlia serve` process, killed when dropped.
 #[allow(dead_code)]
 pub struct Served {

@@ -56,6 +56,7 @@ fn options(dir: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions 
         progress: ProgressOutput::Hidden,
         threads: 1,
         on_checkpoint: Default::default(),
+        ranks: vlia_train::distributed::Ranks::single(),
     }
 }
 

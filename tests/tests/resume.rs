@@ -63,6 +63,7 @@ fn options(dir: &Path, resume: bool, stop_after: Option<usize>, threads: usize) 
         progress: ProgressOutput::Hidden,
         threads,
         on_checkpoint: Default::default(),
+        ranks: vlia_train::distributed::Ranks::single(),
     }
 }
 

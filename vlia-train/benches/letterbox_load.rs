@@ -116,6 +116,7 @@ fn run(setup: &RunSetup) -> f64 {
             progress: ProgressOutput::Hidden,
             threads: 1,
             on_checkpoint: Default::default(),
+            ranks: vlia_train::distributed::Ranks::single(),
         },
     )
     .expect("the bench config trains");

@@ -61,6 +61,7 @@ fn run(setup: &RunSetup, threads: usize, batch: usize) -> f64 {
             progress: ProgressOutput::Hidden,
             threads,
             on_checkpoint: Default::default(),
+            ranks: vlia_train::distributed::Ranks::single(),
         },
     )
     .expect("the bench config trains");

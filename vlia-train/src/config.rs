@@ -142,6 +142,53 @@ pub struct TrainConfig {
     pub posttrain_human_action_weight: f64,
     /// Low-rank adapters instead of full fine-tuning (absent = every weight trains).
     pub lora: Option<LoraConfig>,
+    /// Data parallelism across processes (`[train.distributed]`).
+    pub distributed: DistributedConfig,
+}
+
+/// `[train.distributed]`: how a step's batch is shared out. Each rank computes the
+/// losses and gradients of its contiguous share of the global batch (on `--threads`
+/// threads), the gradients are summed over the ranks, and every rank takes the same
+/// step: the global batch, its random draws and the loss do not depend on the number of
+/// ranks. It changes how a run computes, not what it learns, so a run may resume under
+/// another engine or rank count.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct DistributedConfig {
+    /// "threads": one process (the threads of `--threads`). "mpi": the ranks `mpirun`
+    /// starts, on one machine or several (a build with the `mpi` feature); started
+    /// without `mpirun` it is a job of one rank.
+    pub engine: DistributedEngine,
+    /// Gradient values per all-reduce call, in MiB of f32 (gradients are summed in
+    /// buckets of this size, flattened in the model's parameter order).
+    pub bucket_mib: f64,
+}
+
+impl Default for DistributedConfig {
+    fn default() -> Self {
+        DistributedConfig {
+            engine: DistributedEngine::Threads,
+            bucket_mib: 16.0,
+        }
+    }
+}
+
+impl DistributedConfig {
+    /// `bucket_mib` in f32 values (at least one).
+    pub fn bucket_len(&self) -> usize {
+        ((self.bucket_mib * 1024.0 * 1024.0 / 4.0) as usize).max(1)
+    }
+}
+
+/// `train.distributed.engine`.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum DistributedEngine {
+    #[default]
+    Threads,
+    Mpi,
 }
 
 /// `[train.lora]`: LoRA adapters (Burn's `Lora`: `W + alpha / rank * A B`, B starting at 0)
@@ -208,6 +255,7 @@ impl Default for TrainConfig {
             action_loss_average: ActionLossAverage::default(),
             posttrain_human_action_weight: 1.0,
             lora: None,
+            distributed: DistributedConfig::default(),
             grounding_steps: 0,
             grounding_batch_size: None,
             grounding_min_learning_rate: None,
@@ -588,6 +636,12 @@ impl TrainConfig {
                 given.join(" and train.")
             )
         });
+        let bucket = self.distributed.bucket_mib;
+        c.check(
+            bucket.is_finite() && (1.0 / 1024.0..=4096.0).contains(&bucket),
+            "distributed.bucket_mib",
+            || format!("must be between 1/1024 (1 KiB) and 4096 MiB, got {bucket}"),
+        );
         if let Some(lora) = &self.lora {
             c.at_least("lora.rank", lora.rank, 1);
             // Wider than any weight's side (PaliGemma-3B's widest is 16,384; a rank above a

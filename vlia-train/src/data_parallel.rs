@@ -13,6 +13,9 @@
 //! Threads of one process rather than Burn's collective operations: on one CPU the
 //! replicas share the weights' memory (a fork only detaches the autodiff leaves) and the
 //! reduction is an addition of tensors in memory, which needs no communication layer.
+//! Across processes (`distributed`), the batch is cut into `ranks x threads` shards the
+//! same way, each rank takes its `threads` consecutive shards, and the ranks' sums are
+//! added by an all-reduce: 2 ranks of 1 thread compute what 1 process of 2 threads does.
 
 use std::ops::Range;
 
@@ -24,7 +27,9 @@ use vlia_core::{Batch, UNIFIED_DIM};
 use vlia_heads::vlia::{LossDraws, LossShare, Vlia, VliaLoss, VliaSettings};
 
 use crate::RunSetup;
+use crate::distributed::Ranks;
 use crate::error::{Result, RunError};
+use crate::grad_allreduce::all_reduce_gradients;
 
 /// A step's loss values (the whole batch's).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,8 +70,6 @@ pub fn shards(size: usize, workers: usize) -> Vec<Range<usize>> {
         .collect()
 }
 
-/// The losses and gradients of `model` (on the autodiff `device`) on `batch`, computed on
-/// `threads` threads.
 /// The gradients of `loss` for `model`'s parameters; a loss that no trained weight
 /// reaches (every part the step touches is frozen) is an error, not Burn's panic.
 fn gradients(loss: &Tensor<1>, model: &Vlia) -> Result<GradientsParams> {
@@ -78,17 +81,30 @@ fn gradients(loss: &Tensor<1>, model: &Vlia) -> Result<GradientsParams> {
     Ok(GradientsParams::from_grads(loss.backward(), model))
 }
 
+/// How a step is computed: threads of this process, and the ranks of a job.
+#[derive(Clone, Copy, Debug)]
+pub struct Split<'a> {
+    pub threads: usize,
+    pub ranks: &'a Ranks,
+    /// Gradient values per all-reduce call.
+    pub bucket_len: usize,
+}
+
+/// The losses and gradients of `model` (on the autodiff `device`) on the whole of
+/// `batch`: this rank computes its share of the batch's `ranks x threads` shards on
+/// `threads` threads, and the ranks' sums are added with an all-reduce.
 pub fn loss_and_gradients(
     setup: &RunSetup,
     model: &Vlia,
     batch: &Batch,
     settings: &VliaSettings,
     rng: &mut StdRng,
-    threads: usize,
+    split: Split<'_>,
     device: &Device,
 ) -> Result<(StepLoss, GradientsParams)> {
-    let ranges = shards(batch.size, threads);
-    if ranges.len() <= 1 {
+    let (world, threads) = (split.ranks.size(), split.threads.max(1));
+    let all = shards(batch.size, world * threads);
+    if world == 1 && all.len() <= 1 {
         let inputs = setup.builder.inputs(batch, device)?;
         let targets = setup.builder.targets(batch, device)?;
         let loss = model.loss(&inputs, &targets, settings, rng);
@@ -113,6 +129,14 @@ pub fn loss_and_gradients(
         (action, intent)
     };
     let (batch_action, batch_intent) = counts(batch);
+    let rank = split.ranks.rank();
+    let ranges: Vec<Range<usize>> = all.into_iter().skip(rank * threads).take(threads).collect();
+    if ranges.is_empty() {
+        return Err(RunError::Invalid(format!(
+            "rank {rank} has no sample of the batch of {}: the batch size must be at least ranks x threads ({world} x {threads})",
+            batch.size
+        )));
+    }
     let mut work = Vec::with_capacity(ranges.len());
     for range in &ranges {
         let shard = batch.rows(range.clone())?;
@@ -166,7 +190,19 @@ pub fn loss_and_gradients(
             }
         });
     }
-    total.ok_or_else(|| RunError::Invalid("an empty batch has no loss".into()))
+    let (mut values, mut grads) =
+        total.ok_or_else(|| RunError::Invalid("an empty batch has no loss".into()))?;
+    if let Some(collective) = split.ranks.collective() {
+        all_reduce_gradients(model, &mut grads, collective, split.bucket_len);
+        let mut sums = [values.total, values.action, values.intent];
+        collective.sum_f32(&mut sums);
+        values = StepLoss {
+            total: sums[0],
+            action: sums[1],
+            intent: sums[2],
+        };
+    }
+    Ok((values, grads))
 }
 
 #[cfg(test)]

@@ -8,12 +8,16 @@ pub mod checkpoint;
 pub mod config;
 pub mod config_reference;
 pub mod data_parallel;
+pub mod distributed;
 pub mod ema;
 pub mod error;
+pub mod grad_allreduce;
 pub mod human_frames;
 pub mod lora;
 pub mod lora_export;
 pub mod metrics_log;
+#[cfg(feature = "mpi")]
+pub mod mpi_collective;
 pub mod phase;
 pub mod prefetch;
 pub mod preflight;

@@ -17,7 +17,8 @@ use vlia_heads::vlia::Vlia;
 
 use crate::batches::TrainingData;
 use crate::checkpoint::{self, CheckpointMeta};
-use crate::data_parallel::loss_and_gradients;
+use crate::data_parallel::{Split, loss_and_gradients};
+use crate::distributed::Ranks;
 use crate::error::{Mismatch, Result, RunError};
 use crate::metrics_log::{MetricsLog, StepRecord};
 use crate::phase::{
@@ -48,6 +49,9 @@ pub struct TrainOptions {
     /// Called after every checkpoint, once `metrics.jsonl` is synced (e.g. to redraw
     /// the loss curve of a long run before it ends).
     pub on_checkpoint: CheckpointHook,
+    /// The processes of a data-parallel job (`distributed`): rank 0 writes the run
+    /// folder, the others only compute. `Ranks::single()` for one process.
+    pub ranks: Ranks,
 }
 
 /// Something to do after each checkpoint, given the run folder and the step. What it
@@ -95,12 +99,14 @@ pub struct TrainOutcome {
 }
 
 /// The config a checkpoint must match to be resumed or reused: everything except
-/// `[eval]`, which changes nothing about training, and where the run is kept
+/// `[eval]`, which changes nothing about training, `[train.distributed]`, which changes
+/// how steps are computed but not what they compute, and where the run is kept
 /// (`run.name`, `run.output_dir`), so that a run folder moved or renamed as a whole
 /// still resumes.
 pub fn training_part(config: &ExperimentConfig) -> ExperimentConfig {
     let mut c = config.clone();
     c.eval = Default::default();
+    c.train.distributed = Default::default();
     c.run.name.clear();
     c.run.output_dir = Default::default();
     c
@@ -214,10 +220,19 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     let train = &config.train;
     let total = total_steps(train);
     let dir = options.out_dir.join("checkpoints");
+    let ranks = &options.ranks;
+    let root = ranks.is_root();
+    let config_text =
+        toml::to_string_pretty(config).map_err(|e| RunError::Invalid(e.to_string()))?;
+    check_same_job(ranks, &config_text, options.threads, train)?;
     // Held until the training returns: a second training of this folder is refused.
-    let _lock = RunLock::acquire(&options.out_dir)?;
-    for folder in [&options.out_dir, &dir] {
-        vlia_core::io::remove_stale_temporaries(folder)?;
+    let _lock = root
+        .then(|| RunLock::acquire(&options.out_dir))
+        .transpose()?;
+    if root {
+        for folder in [&options.out_dir, &dir] {
+            vlia_core::io::remove_stale_temporaries(folder)?;
+        }
     }
     let checked = crate::preflight::preflight(setup, options.resume, &options.progress)?;
     let start = starting_point(setup, options, &dir)?;
@@ -226,11 +241,12 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         Some(s) => s,
         None => setup.stats_from(checked.given_stats, &mut sources)?,
     };
-    std::fs::create_dir_all(&options.out_dir).map_err(|e| RunError::file(&options.out_dir, e))?;
-    let config_text =
-        toml::to_string_pretty(config).map_err(|e| RunError::Invalid(e.to_string()))?;
-    vlia_core::io::atomic_write(&options.out_dir.join("config.toml"), config_text.as_bytes())?;
-    stats.save(&options.out_dir.join("norm_stats.json"))?;
+    if root {
+        std::fs::create_dir_all(&options.out_dir)
+            .map_err(|e| RunError::file(&options.out_dir, e))?;
+        vlia_core::io::atomic_write(&options.out_dir.join("config.toml"), config_text.as_bytes())?;
+        stats.save(&options.out_dir.join("norm_stats.json"))?;
+    }
     let data = TrainingData::new(setup, sources, stats.clone())?;
     options
         .progress
@@ -248,7 +264,9 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
             .say(&data.grounding_summary(train.grounding_steps));
     }
     let metrics_path = options.out_dir.join("metrics.jsonl");
-    let mut log = MetricsLog::open(&metrics_path, start.step)?;
+    let mut log = root
+        .then(|| MetricsLog::open(&metrics_path, start.step))
+        .transpose()?;
 
     let mut model = start.model;
     let mut ema = start.ema;
@@ -284,15 +302,13 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         // The batch and the generator of this step, which goes on into the loss.
         let PreparedBatch { batch, mut rng, .. } = batches.next(step)?;
         let settings = at.phase.settings(setup.settings, &setup.config.train);
-        let (values, mut grads) = loss_and_gradients(
-            setup,
-            &model,
-            &batch,
-            &settings,
-            &mut rng,
-            options.threads,
-            &device,
-        )?;
+        let split = Split {
+            threads: options.threads,
+            ranks,
+            bucket_len: train.distributed.bucket_len(),
+        };
+        let (values, mut grads) =
+            loss_and_gradients(setup, &model, &batch, &settings, &mut rng, split, &device)?;
         if !values.is_finite() {
             return Err(RunError::Invalid(format!(
                 "step {step}: the loss is not finite ({values:?}); lower train.learning_rate or train.grad_clip_norm (the last checkpoint is kept)"
@@ -322,7 +338,9 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
             frozen_backbone: frozen,
             samples_per_s: batch_size(train, at.phase) as f64 / seconds.max(1e-9),
         };
-        log.append(&record)?;
+        if let Some(log) = log.as_mut() {
+            log.append(&record)?;
+        }
         bar.set_message(format!(
             "{} loss {:.3} (action {:.3}, intent {:.3}) lr {lr:.1e} {:.0} samples/s",
             at.phase.name(),
@@ -334,7 +352,8 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         bar.inc(1);
         step += 1;
         let phase_end = at.local + 1 == at.length;
-        if phase_end || step % train.checkpoint_every == 0 || step == end {
+        let checkpoint_due = phase_end || step % train.checkpoint_every == 0 || step == end;
+        if let (true, Some(log)) = (checkpoint_due, log.as_mut()) {
             log.sync()?;
             let path = checkpoint::path_for(&dir, step);
             let meta = CheckpointMeta {
@@ -354,7 +373,9 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     }
     bar.finish_and_clear();
     let train_seconds = started.elapsed().as_secs_f64();
+    // Other ranks write nothing: they report where rank 0 wrote the last checkpoint.
     let checkpoint = last_checkpoint
+        .or_else(|| (!root && step > 0).then(|| checkpoint::path_for(&dir, step)))
         .ok_or_else(|| RunError::Invalid("training ran no step and found no checkpoint".into()))?;
     Ok(TrainOutcome {
         model: model.valid(),
@@ -364,6 +385,56 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
         steps_done: step,
         train_seconds,
     })
+}
+
+/// Refuses a job whose ranks were started with different configs or thread counts (each
+/// would compute a different share of a different batch), or whose batches leave a rank
+/// without samples. Every rank calls it before step 0.
+fn check_same_job(
+    ranks: &Ranks,
+    config_text: &str,
+    threads: usize,
+    train: &crate::config::TrainConfig,
+) -> Result<()> {
+    let Some(collective) = ranks.collective() else {
+        return Ok(());
+    };
+    let shares = collective.size() * threads.max(1);
+    let smallest = [
+        Some(train.batch_size),
+        (train.grounding_steps > 0).then(|| train.grounding_batch_size.unwrap_or(train.batch_size)),
+    ]
+    .into_iter()
+    .flatten()
+    .min()
+    .unwrap_or(train.batch_size);
+    if smallest < shares {
+        return Err(RunError::Invalid(format!(
+            "a batch of {smallest} cannot be shared by {} ranks x {} threads: raise train.batch_size (and train.grounding_batch_size) to at least {shares}, or start fewer ranks or threads",
+            collective.size(),
+            threads.max(1)
+        )));
+    }
+    // FNV-1a of the config and the thread count: stable across builds and machines.
+    let mut hash = 0xcbf2_9ce4_8422_2325_u64;
+    for byte in config_text.bytes().chain(threads.to_le_bytes()) {
+        hash = (hash ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+    }
+    let hashes = collective.gather_u64(hash);
+    let differing: Vec<String> = hashes
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| **h != hashes[0])
+        .map(|(rank, _)| rank.to_string())
+        .collect();
+    if differing.is_empty() {
+        Ok(())
+    } else {
+        Err(RunError::Invalid(format!(
+            "rank(s) {} were started with another config or --threads than rank 0: every rank of a job must train the same config file with the same --threads",
+            differing.join(", ")
+        )))
+    }
 }
 
 /// Removes the previous periodic checkpoint once a newer one is safely written; the

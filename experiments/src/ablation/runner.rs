@@ -126,6 +126,7 @@ fn run_job(job: &TrainJob, registry: &Registry, options: &AblationOptions) -> Re
             progress: options.progress.clone(),
             threads: options.threads,
             on_checkpoint: vlia_eval::figures::loss_curve_refresh(options.progress.clone()),
+            ranks: vlia_train::distributed::Ranks::single(),
         },
     )?;
     vlia_eval::figures::draw_run_loss_curve(&job.dir)?;

@@ -23,6 +23,7 @@ import argparse
 import json
 import math
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -140,7 +141,14 @@ def main():
     ap.add_argument("--checkpoint", type=Path, default=None, help="start `vlia serve` on this checkpoint")
     ap.add_argument("--vlia", default="vlia", help="the vlia binary for --checkpoint")
     ap.add_argument("--label", default=None, help="the policy's name in results.json")
+    ap.add_argument(
+        "--scripted",
+        action="store_true",
+        help="evaluate the scripted demonstrator instead (it reads the cube's pose: a privileged reference)",
+    )
     a = ap.parse_args()
+    if a.scripted:
+        return evaluate_scripted(a)
     if (a.port is None) == (a.checkpoint is None):
         sys.exit("pass exactly one of --port (a running server) and --checkpoint (start one)")
     if a.episodes < 1 or not 1 <= a.replan <= aloha_sim.MAX_EPISODE_STEPS:
@@ -179,22 +187,53 @@ def main():
         if server is not None:
             server.terminate()
             server.wait(timeout=30)
+    policy = a.label or (str(a.checkpoint) if a.checkpoint else f"ws://{a.host}:{port}")
+    write_results(a, records, policy, horizon)
+
+
+def evaluate_scripted(a):
+    """The scripted demonstrator on the evaluation's seeds (transfer_cube only)."""
+    if a.task != "transfer_cube":
+        sys.exit("the scripted demonstrator does transfer_cube only")
+    from make_demos import scripted_episode
+
+    ee, sim = aloha_sim.EndEffectorSim(), aloha_sim.JointSim(a.task)
+    records = []
+    for seed in range(a.first_seed, a.first_seed + a.episodes):
+        states, _, _, first_success = scripted_episode(ee, sim, seed)
+        records.append(
+            {"seed": seed, "success": first_success is not None, "steps": (first_success or 299) + 1}
+        )
+    a.out.mkdir(parents=True, exist_ok=True)
+    write_results(a, records, "scripted demonstrator (reads the cube's pose)", None)
+
+
+def write_results(a, records, policy, horizon):
     successes = sum(r["success"] for r in records)
     low, high = wilson(successes, len(records))
+    # A `vlia train` checkpoint is named after its step (step_0001000.safetensors).
+    step = re.fullmatch(r"step_(\d+)", a.checkpoint.stem) if a.checkpoint is not None else None
     results = {
         "task": a.task,
-        "policy": a.label or (str(a.checkpoint) if a.checkpoint else f"ws://{a.host}:{port}"),
+        "policy": policy,
+        "step": int(step.group(1)) if step else None,
         "episodes": len(records),
         "successes": successes,
         "success_rate": successes / len(records),
         "wilson_95": [low, high],
         "seeds": [a.first_seed, a.first_seed + a.episodes - 1],
-        "replan": a.replan,
+        "replan": a.replan if horizon is not None else None,
         "action_horizon": horizon,
         "camera": {"name": "top", "sent_as": "cam_high", "height": a.height, "width": a.width},
         "max_episode_steps": aloha_sim.MAX_EPISODE_STEPS,
         "episodes_detail": records,
     }
+    if all("max_reward" in r for r in records):
+        # How far the episodes got: gym-aloha's reward levels (1 the right gripper touches
+        # the cube, 2 lifts it, 3 the left touches it, 4 the left holds it in the air).
+        results["episodes_reaching_reward"] = {
+            str(level): sum(r["max_reward"] >= level for r in records) for level in range(1, aloha_sim.MAX_REWARD + 1)
+        }
     partial = a.out / "results.partial.json"
     partial.write_text(json.dumps(results, indent=1) + "\n")
     os.replace(partial, a.out / "results.json")

@@ -19,6 +19,7 @@ use burn::prelude::Device;
 use vlia_backbones::PaliGemmaConfig;
 use vlia_heads::flow_expert::FlowExpertConfig;
 use vlia_heads::vlia::VliaConfig;
+use vlia_train::config::DistributedConfig;
 
 const HORIZON: usize = 16;
 
@@ -44,13 +45,13 @@ fn parameters(preset: &str) -> usize {
 }
 
 fn main() -> Result<(), String> {
-    let bucket_mib: f64 = match std::env::args().nth(1) {
-        Some(arg) => arg
+    let mut distributed = DistributedConfig::default();
+    if let Some(arg) = std::env::args().nth(1) {
+        distributed.bucket_mib = arg
             .parse()
-            .map_err(|_| format!("BUCKET_MIB `{arg}`: give a number of MiB"))?,
-        None => 16.0,
-    };
-    let bucket_len = ((bucket_mib * 1024.0 * 1024.0 / 4.0) as usize).max(1);
+            .map_err(|_| format!("BUCKET_MIB `{arg}`: give a number of MiB"))?;
+    }
+    let (bucket_mib, bucket_len) = (distributed.bucket_mib, distributed.bucket_len());
     let (_job, ranks) = vlia_train::mpi_collective::start().map_err(|e| e.to_string())?;
     let Some(collective) = ranks.collective() else {
         return Err("run it under mpirun with at least 2 ranks: mpirun -np 2 ...".into());

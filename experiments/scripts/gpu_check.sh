@@ -1,20 +1,30 @@
 #!/usr/bin/env bash
-# The GPU check (wgpu build, fixture logits, model bench, a timed quick ablation), for a machine with a GPU (run from the repository root):
+# The GPU check (wgpu build, fixture logits, model bench, a timed quick ablation, the
+# CUDA backend), for a machine with a GPU (run from the repository root):
 #   1. build `vlia` and the model bench with `--features wgpu` (timed);
 #   2. the transformers fixture's logits on wgpu (`vlia hf-logits --expect`, 1e-4);
 #   3. the model bench on wgpu: `small` training and inference, then `paligemma-3b-224`
 #      inference (random weights), and `small` on flex on the same machine;
 #   4. the quick preset's ablation on wgpu for QUICK_SECONDS, then the samples/s of the
-#      training steps it did (each run's metrics.jsonl).
+#      training steps it did (each run's metrics.jsonl);
+#   5. `cuda`: build with `--features cuda` (Burn's CUDA backend), the model bench's
+#      `small` on CUDA, the one-GPU test of experiments/tests/cuda.rs (CUDA against the
+#      CPU), and, where nvidia-smi lists two GPUs or more, the two-GPU test
+#      (`engine = "burn"`, NCCL, against two threads on one GPU).
 # Everything goes to OUT (default gpu-check/): one log per step and summary.txt.
-# Steps are named by STEPS (default "build logits bench quick"); each one that fails is
-# reported and the next still runs. Also works on a software Vulkan (Mesa's lavapipe),
+# Steps are named by STEPS (default "build logits bench quick cuda"); each one that fails
+# is reported and the next still runs. Also works on a software Vulkan (Mesa's lavapipe),
 # slowly: STEPS="build logits bench" BENCH_PRESETS=tiny64 for a dry run.
+#
+# Burn's CUDA backend compiles kernels through a prebuilt LLVM (cubecl-llvm) that its
+# build downloads from GitHub (tracel-llvm 23.1.0-4) into
+# ~/.local/share/tracel/tracel-llvm-23.1.0-4; a machine without GitHub access needs that
+# folder copied in from one that has built it (and ~/.cache/tracel, the archive).
 set -uo pipefail
 
 # An absolute path, since some steps run in a crate's folder.
 OUT=$(mkdir -p "${OUT:-gpu-check}" && cd "${OUT:-gpu-check}" && pwd)
-STEPS=${STEPS:-build logits bench quick}
+STEPS=${STEPS:-build logits bench quick cuda}
 BENCH_PRESETS=${BENCH_PRESETS:-small paligemma-3b-224}
 QUICK_SECONDS=${QUICK_SECONDS:-180}
 TARGET=${CARGO_TARGET_DIR:-target}
@@ -75,5 +85,26 @@ if wants quick; then
       awk -v f="$metrics" '{v[NR] = $1} END {if (NR) printf "%s: %d timed steps, median %.1f samples/s\n", f, NR, v[int((NR + 1) / 2)]}' |
       tee -a "$SUMMARY"
   done
+fi
+if wants cuda; then
+  LLVM_BUNDLE="${XDG_DATA_HOME:-$HOME/.local/share}/tracel/tracel-llvm-23.1.0-4"
+  if [[ ! -e $LLVM_BUNDLE/.tracel-llvm-installed ]] && ! timeout 10 bash -c 'exec 3<>/dev/tcp/github.com/443' 2> /dev/null; then
+    note "cuda: FAILED, not built: Burn's CUDA backend needs the LLVM bundle at $LLVM_BUNDLE (downloaded from github.com, which this machine cannot reach); copy the folder in from a machine that has built --features cuda"
+  else
+    step build-cuda cargo build --release -p experiments --features cuda
+    step build-bench-cuda cargo bench -p vlia-heads --features cuda --bench model --no-run
+    BENCH=$(ls -t "$TARGET"/release/deps/model-* 2> /dev/null | grep -v '\.d$' | head -n 1)
+    step bench-small-cuda bash -c "cd vlia-heads && '$BENCH' small --device cuda --json '$OUT/bench_small_cuda.json'"
+    grep -hE "train step|inference" "$OUT/bench-small-cuda.log" | tee -a "$SUMMARY"
+    step test-cuda-one-gpu cargo test --release -p experiments --features cuda --test cuda -- --nocapture
+    grep -h "cpu vs cuda" "$OUT/test-cuda-one-gpu.log" | tee -a "$SUMMARY"
+    GPUS=$(nvidia-smi -L 2> /dev/null | grep -c '^GPU')
+    if (( GPUS >= 2 )); then
+      step test-cuda-two-gpus cargo test --release -p experiments --features cuda --test cuda -- --ignored --nocapture
+      grep -h "vs 2 GPUs" "$OUT/test-cuda-two-gpus.log" | tee -a "$SUMMARY"
+    else
+      note "test-cuda-two-gpus: not run: nvidia-smi lists $GPUS GPU(s), the test needs two"
+    fi
+  fi
 fi
 note "done: $SUMMARY"

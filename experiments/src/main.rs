@@ -52,7 +52,7 @@ enum Command {
         /// Where to write `logits` (f32 [B, S, vocab]).
         #[arg(long)]
         out: PathBuf,
-        /// Compute device: flex, ndarray or wgpu (the last two need their cargo features).
+        /// Compute device: flex, ndarray, wgpu or cuda (the last three need their cargo features).
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
         /// Reference logits (a safetensors file with `logits`, e.g. the ones transformers
@@ -80,7 +80,7 @@ enum Command {
         /// Stop with a checkpoint once this many steps are done (resume later).
         #[arg(long)]
         stop_after: Option<usize>,
-        /// Compute device: flex, ndarray or wgpu (the last two need their cargo features).
+        /// Compute device: flex, ndarray, wgpu or cuda (the last three need their cargo features).
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
         /// Threads per training step, each on a shard of the batch (default: the number

@@ -462,12 +462,42 @@ fn check_config_refuses_what_train_refuses() {
             .replace("[train]\n", "[train]\nfrozen_backbone_steps = 1\n"),
             vec!["frozen_backbone_steps", "expert"],
         ),
+        (
+            "devices-without-burn",
+            micro_config(&dir.0, "devices-without-burn", "")
+                + "\n[train.distributed]\nengine = \"threads\"\ndevices = [0, 1]\n",
+            vec!["distributed.devices", "engine = \"burn\""],
+        ),
     ];
     for (name, text, names) in cases {
         let config = dir.write(&format!("{name}.toml"), text);
         refused(&vlia(&["check-config", s(&config)]), &names);
         refused(&vlia(&["train", "--config", s(&config)]), &names);
     }
+}
+
+/// Burn's collectives need the CUDA backend: a build without it says how to get it, and
+/// writes nothing.
+#[cfg(not(feature = "cuda"))]
+#[test]
+fn the_burn_engine_without_the_cuda_backend() {
+    let dir = Scratch::new("burn-engine");
+    let config = dir.write(
+        "burn.toml",
+        micro_config(&dir.0, "burn", "") + "\n[train.distributed]\nengine = \"burn\"\n",
+    );
+    refused(
+        &vlia(&["train", "--config", s(&config)]),
+        &["engine = \"burn\"", "--features cuda"],
+    );
+    refused(
+        &vlia(&["train", "--config", s(&config), "--device", "cuda"]),
+        &["cuda"],
+    );
+    assert!(
+        !dir.0.join("burn").exists(),
+        "a refused run wrote its folder"
+    );
 }
 
 /// Outputs must be regular files or absent, never an input, and an existing file is

@@ -18,13 +18,17 @@ pub enum DeviceChoice {
     Ndarray,
     /// The default wgpu adapter (cargo feature `wgpu`): a GPU where there is one.
     Wgpu,
+    /// The first CUDA GPU (cargo feature `cuda`); several with `[train.distributed]
+    /// engine = "burn"`.
+    Cuda,
 }
 
 impl DeviceChoice {
-    pub const ALL: [DeviceChoice; 3] = [
+    pub const ALL: [DeviceChoice; 4] = [
         DeviceChoice::Flex,
         DeviceChoice::Ndarray,
         DeviceChoice::Wgpu,
+        DeviceChoice::Cuda,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -32,6 +36,7 @@ impl DeviceChoice {
             DeviceChoice::Flex => "flex",
             DeviceChoice::Ndarray => "ndarray",
             DeviceChoice::Wgpu => "wgpu",
+            DeviceChoice::Cuda => "cuda",
         }
     }
 
@@ -41,6 +46,7 @@ impl DeviceChoice {
             DeviceChoice::Flex => true,
             DeviceChoice::Ndarray => cfg!(feature = "ndarray"),
             DeviceChoice::Wgpu => cfg!(feature = "wgpu"),
+            DeviceChoice::Cuda => cfg!(feature = "cuda"),
         }
     }
 
@@ -59,10 +65,47 @@ impl DeviceChoice {
             DeviceChoice::Ndarray => Device::ndarray(),
             #[cfg(feature = "wgpu")]
             DeviceChoice::Wgpu => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
+            #[cfg(feature = "cuda")]
+            DeviceChoice::Cuda => Device::cuda(0usize),
             #[allow(unreachable_patterns)] // only reachable for backends not compiled in
             _ => unreachable!("availability was checked above"),
         })
     }
+}
+
+/// The CUDA devices of the given indices (none: every CUDA device the driver reports),
+/// for data parallelism across the GPUs of one machine.
+pub fn cuda_devices(indices: &[usize]) -> Result<Vec<Device>> {
+    if !DeviceChoice::Cuda.is_available() {
+        return Err(CoreError::invalid(
+            "this build has no `cuda` backend: rebuild with `--features cuda`",
+        ));
+    }
+    #[cfg(feature = "cuda")]
+    {
+        let count = Device::enumerate(burn::tensor::DeviceType::Cuda).len();
+        let indices: Vec<usize> = if indices.is_empty() {
+            (0..count).collect()
+        } else {
+            indices.to_vec()
+        };
+        if let Some(missing) = indices.iter().find(|&&i| i >= count) {
+            return Err(CoreError::invalid(format!(
+                "CUDA device {missing} does not exist: this machine has {count} (0..{count})"
+            )));
+        }
+        let mut seen = indices.clone();
+        seen.sort_unstable();
+        seen.dedup();
+        if seen.len() != indices.len() {
+            return Err(CoreError::invalid(format!(
+                "CUDA devices {indices:?} name a device twice: list each once"
+            )));
+        }
+        Ok(indices.into_iter().map(Device::cuda).collect())
+    }
+    #[cfg(not(feature = "cuda"))]
+    unreachable!("availability was checked above: {indices:?}")
 }
 
 impl FromStr for DeviceChoice {
@@ -73,7 +116,9 @@ impl FromStr for DeviceChoice {
             .into_iter()
             .find(|d| d.as_str() == s)
             .ok_or_else(|| {
-                CoreError::invalid(format!("unknown device `{s}`: use flex, ndarray or wgpu"))
+                CoreError::invalid(format!(
+                    "unknown device `{s}`: use flex, ndarray, wgpu or cuda"
+                ))
             })
     }
 }
@@ -96,6 +141,7 @@ mod tests {
             );
         }
         assert_eq!("wgpu".parse::<DeviceChoice>().unwrap(), DeviceChoice::Wgpu);
-        assert!("cuda".parse::<DeviceChoice>().is_err());
+        assert_eq!("cuda".parse::<DeviceChoice>().unwrap(), DeviceChoice::Cuda);
+        assert!("metal".parse::<DeviceChoice>().is_err());
     }
 }

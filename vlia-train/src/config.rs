@@ -157,8 +157,13 @@ pub struct TrainConfig {
 pub struct DistributedConfig {
     /// "threads": one process (the threads of `--threads`). "mpi": the ranks `mpirun`
     /// starts, on one machine or several (a build with the `mpi` feature); started
-    /// without `mpirun` it is a job of one rank.
+    /// without `mpirun` it is a job of one rank. "burn": the CUDA GPUs of one machine
+    /// (`devices`), one shard each, gradients summed with Burn's collective (NCCL; a
+    /// build with the `cuda` feature, `--device cuda`).
     pub engine: DistributedEngine,
+    /// The CUDA device indices of `engine = "burn"` (empty: every CUDA device); the
+    /// model and its optimiser live on the first.
+    pub devices: Vec<usize>,
     /// Gradient values per all-reduce call, in MiB of f32 (gradients are summed in
     /// buckets of this size, flattened in the model's parameter order).
     pub bucket_mib: f64,
@@ -168,6 +173,7 @@ impl Default for DistributedConfig {
     fn default() -> Self {
         DistributedConfig {
             engine: DistributedEngine::Threads,
+            devices: Vec::new(),
             bucket_mib: 16.0,
         }
     }
@@ -189,6 +195,7 @@ pub enum DistributedEngine {
     #[default]
     Threads,
     Mpi,
+    Burn,
 }
 
 /// `[train.lora]`: LoRA adapters (Burn's `Lora`: `W + alpha / rank * A B`, B starting at 0)
@@ -636,6 +643,12 @@ impl TrainConfig {
                 given.join(" and train.")
             )
         });
+        c.check(
+            self.distributed.devices.is_empty()
+                || self.distributed.engine == DistributedEngine::Burn,
+            "distributed.devices",
+            || "lists the GPUs of engine = \"burn\" only: remove it, or set train.distributed.engine = \"burn\"".into(),
+        );
         let bucket = self.distributed.bucket_mib;
         c.check(
             bucket.is_finite() && (1.0 / 1024.0..=4096.0).contains(&bucket),

@@ -16,6 +16,8 @@
 //! Across processes (`distributed`), the batch is cut into `ranks x threads` shards the
 //! same way, each rank takes its `threads` consecutive shards, and the ranks' sums are
 //! added by an all-reduce: 2 ranks of 1 thread compute what 1 process of 2 threads does.
+//! Across the GPUs of one process (`device_allreduce`), each shard runs on a device of
+//! its own and the shards' gradients are summed by Burn's collective.
 
 use std::ops::Range;
 
@@ -27,6 +29,7 @@ use vlia_core::{Batch, UNIFIED_DIM};
 use vlia_heads::vlia::{LossDraws, LossShare, Vlia, VliaLoss, VliaSettings};
 
 use crate::RunSetup;
+use crate::device_allreduce::all_reduce_across_devices;
 use crate::distributed::Ranks;
 use crate::error::{Result, RunError};
 use crate::grad_allreduce::all_reduce_gradients;
@@ -88,6 +91,9 @@ pub struct Split<'a> {
     pub ranks: &'a Ranks,
     /// Gradient values per all-reduce call.
     pub bucket_len: usize,
+    /// The autodiff devices of `engine = "burn"`, one shard each (empty: every shard on
+    /// the step's device).
+    pub devices: &'a [Device],
 }
 
 /// The losses and gradients of `model` (on the autodiff `device`) on the whole of
@@ -103,8 +109,13 @@ pub fn loss_and_gradients(
     device: &Device,
 ) -> Result<(StepLoss, GradientsParams)> {
     let (world, threads) = (split.ranks.size(), split.threads.max(1));
+    let threads = if split.devices.is_empty() {
+        threads
+    } else {
+        split.devices.len()
+    };
     let all = shards(batch.size, world * threads);
-    if world == 1 && all.len() <= 1 {
+    if world == 1 && all.len() <= 1 && split.devices.len() <= 1 {
         let inputs = setup.builder.inputs(batch, device)?;
         let targets = setup.builder.targets(batch, device)?;
         let loss = model.loss(&inputs, &targets, settings, rng);
@@ -137,20 +148,28 @@ pub fn loss_and_gradients(
             batch.size
         )));
     }
+    if !split.devices.is_empty() && ranges.len() != split.devices.len() {
+        return Err(RunError::Invalid(format!(
+            "{} samples for {} devices: every device needs a shard of each batch",
+            batch.size,
+            split.devices.len()
+        )));
+    }
     let mut work = Vec::with_capacity(ranges.len());
-    for range in &ranges {
+    for (i, range) in ranges.iter().enumerate() {
         let shard = batch.rows(range.clone())?;
         let (action, intent) = counts(&shard);
         let share = LossShare::of(action, batch_action, intent, batch_intent);
+        let device = split.devices.get(i).unwrap_or(device);
         // A fork has fresh autodiff leaves (so each thread records its own graph) over
-        // the same weights, and the same parameter ids.
+        // the same weights (copied to its device), and the same parameter ids.
         let replica = model.fork_for_loss(settings, device);
-        work.push((shard, draws.rows(range.clone()), share, replica));
+        work.push((shard, draws.rows(range.clone()), share, replica, device));
     }
     let results: Vec<Result<(StepLoss, GradientsParams)>> = std::thread::scope(|scope| {
         let handles: Vec<_> = work
             .into_iter()
-            .map(|(shard, draws, share, replica)| {
+            .map(|(shard, draws, share, replica, device)| {
                 scope.spawn(move || -> Result<(StepLoss, GradientsParams)> {
                     let inputs = setup.builder.inputs(&shard, device)?;
                     let targets = setup.builder.targets(&shard, device)?;
@@ -172,26 +191,33 @@ pub fn loss_and_gradients(
             })
             .collect()
     });
-    let mut total: Option<(StepLoss, GradientsParams)> = None;
+    let mut values: Option<StepLoss> = None;
+    let mut shard_grads = Vec::with_capacity(results.len());
     for result in results {
-        let (values, grads) = result?;
-        total = Some(match total {
-            None => (values, grads),
-            Some((sum, mut into)) => {
-                add_gradients(model, &mut into, grads);
-                (
-                    StepLoss {
-                        total: sum.total + values.total,
-                        action: sum.action + values.action,
-                        intent: sum.intent + values.intent,
-                    },
-                    into,
-                )
-            }
+        let (shard, grads) = result?;
+        values = Some(match values {
+            None => shard,
+            Some(sum) => StepLoss {
+                total: sum.total + shard.total,
+                action: sum.action + shard.action,
+                intent: sum.intent + shard.intent,
+            },
         });
+        shard_grads.push(grads);
     }
-    let (mut values, mut grads) =
-        total.ok_or_else(|| RunError::Invalid("an empty batch has no loss".into()))?;
+    let mut values =
+        values.ok_or_else(|| RunError::Invalid("an empty batch has no loss".into()))?;
+    let mut grads = if split.devices.is_empty() {
+        let mut shard_grads = shard_grads.into_iter();
+        let mut sum = shard_grads.next().expect("one set of gradients per loss");
+        for grads in shard_grads {
+            add_gradients(model, &mut sum, grads);
+        }
+        sum
+    } else {
+        let inner: Vec<Device> = split.devices.iter().map(|d| d.clone().inner()).collect();
+        all_reduce_across_devices(model, shard_grads, &inner)
+    };
     if let Some(collective) = split.ranks.collective() {
         all_reduce_gradients(model, &mut grads, collective, split.bucket_len);
         let mut sums = [values.total, values.action, values.intent];

@@ -8,6 +8,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod config_reference;
 pub mod data_parallel;
+pub mod device_allreduce;
 pub mod distributed;
 pub mod ema;
 pub mod error;

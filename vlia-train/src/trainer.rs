@@ -225,6 +225,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
     let config_text =
         toml::to_string_pretty(config).map_err(|e| RunError::Invalid(e.to_string()))?;
     check_same_job(ranks, &config_text, options.threads, train)?;
+    let shard_devices = crate::device_allreduce::shard_devices(train, &options.device, ranks)?;
     // Held until the training returns: a second training of this folder is refused.
     let _lock = root
         .then(|| RunLock::acquire(&options.out_dir))
@@ -306,6 +307,7 @@ pub fn train(setup: &RunSetup, options: &TrainOptions) -> Result<TrainOutcome> {
             threads: options.threads,
             ranks,
             bucket_len: train.distributed.bucket_len(),
+            devices: &shard_devices,
         };
         let (values, mut grads) =
             loss_and_gradients(setup, &model, &batch, &settings, &mut rng, split, &device)?;
@@ -400,14 +402,7 @@ fn check_same_job(
         return Ok(());
     };
     let shares = collective.size() * threads.max(1);
-    let smallest = [
-        Some(train.batch_size),
-        (train.grounding_steps > 0).then(|| train.grounding_batch_size.unwrap_or(train.batch_size)),
-    ]
-    .into_iter()
-    .flatten()
-    .min()
-    .unwrap_or(train.batch_size);
+    let smallest = smallest_batch(train);
     if smallest < shares {
         return Err(RunError::Invalid(format!(
             "a batch of {smallest} cannot be shared by {} ranks x {} threads: raise train.batch_size (and train.grounding_batch_size) to at least {shares}, or start fewer ranks or threads",
@@ -435,6 +430,18 @@ fn check_same_job(
             differing.join(", ")
         )))
     }
+}
+
+/// The smallest batch the training's phases draw (grounding may draw its own size).
+pub(crate) fn smallest_batch(train: &crate::config::TrainConfig) -> usize {
+    [
+        Some(train.batch_size),
+        (train.grounding_steps > 0).then(|| train.grounding_batch_size.unwrap_or(train.batch_size)),
+    ]
+    .into_iter()
+    .flatten()
+    .min()
+    .unwrap_or(train.batch_size)
 }
 
 /// Removes the previous periodic checkpoint once a newer one is safely written; the

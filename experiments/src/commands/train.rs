@@ -58,10 +58,13 @@ pub fn run(
         "trained {} steps in {:.1} s{}; checkpoint {}; metrics {}; loss curve {}",
         outcome.steps_done,
         outcome.train_seconds,
-        if ranks.size() > 1 {
-            format!(" on {} ranks x {threads} threads", ranks.size())
-        } else {
-            String::new()
+        match (config.train.distributed.engine, ranks.size()) {
+            (DistributedEngine::Burn, _) if config.train.distributed.devices.is_empty() =>
+                " on every CUDA device".to_string(),
+            (DistributedEngine::Burn, _) =>
+                format!(" on CUDA devices {:?}", config.train.distributed.devices),
+            (_, 1) => String::new(),
+            (_, size) => format!(" on {size} ranks x {threads} threads"),
         },
         outcome.checkpoint.display(),
         out_dir.join("metrics.jsonl").display(),
@@ -73,15 +76,24 @@ pub fn run(
 /// The ranks a training runs on, and the MPI job to keep alive while it does.
 fn start_ranks(engine: DistributedEngine) -> Result<(Option<MpiJob>, Ranks), String> {
     match engine {
-        DistributedEngine::Threads => {
+        DistributedEngine::Threads | DistributedEngine::Burn => {
             if let Some(size) = launcher_world_size().filter(|&n| n > 1) {
                 return Err(format!(
-                    "started by mpirun as one of {size} ranks, but train.distributed.engine is \"threads\": every rank would train on its own; set [train.distributed] engine = \"mpi\""
+                    "started by mpirun as one of {size} ranks, but train.distributed.engine is {:?}: every rank would train on its own; set [train.distributed] engine = \"mpi\"",
+                    engine_name(engine)
                 ));
             }
             Ok((None, Ranks::single()))
         }
         DistributedEngine::Mpi => start_mpi(),
+    }
+}
+
+fn engine_name(engine: DistributedEngine) -> &'static str {
+    match engine {
+        DistributedEngine::Threads => "threads",
+        DistributedEngine::Mpi => "mpi",
+        DistributedEngine::Burn => "burn",
     }
 }
 

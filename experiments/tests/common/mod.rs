@@ -1,5 +1,8 @@
 //! Shared by the binary's integration tests: scratch folders, training, Python venvs.
 
+#[allow(dead_code)] // Used by the data-parallel tests only.
+pub mod data_parallel;
+
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};

@@ -92,6 +92,7 @@ pub fn held_out_world(setup: &RunSetup) -> Result<GazeWorld> {
         human_on_task_clips: config.eval.held_out_clips,
         human_wild_clips: 0,
         robot_demos: 0,
+        robot_demos_ood_position: 0,
         tasks_per_scene: 1,
         ..config.world.clone()
     };

@@ -16,7 +16,8 @@ pub struct WorldConfig {
     pub image_size: u32,
     /// Horizontal field of view of the head camera, degrees.
     pub fov_deg: f64,
-    /// First scene seed of generated demonstrations (robot demos use `seed .. seed + robot_demos`).
+    /// First scene seed of generated demonstrations (robot demos use `seed .. seed +
+    /// robot_demos + robot_demos_ood_position`).
     pub seed: u64,
     /// On-task human demonstrations (post-training).
     pub human_on_task_clips: usize,
@@ -24,6 +25,12 @@ pub struct WorldConfig {
     pub human_wild_clips: usize,
     /// Robot (ALOHA) demonstrations, in distribution only (the paper: 10 robot vs 50 human).
     pub robot_demos: usize,
+    /// A diagnostic, not a benchmark setting: robot demonstrations on OOD-position scenes,
+    /// recorded after the `robot_demos` (seeds `seed + robot_demos ..`). It puts robot
+    /// data where the OOD-position split is meant to be out of its range, so a run with
+    /// it measures what robot data there would buy (an oracle), not generalisation. Absent: none.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub robot_demos_ood_position: usize,
     /// Human clips per scene, each naming another of its objects (1 = every clip has a
     /// scene of its own). Above 1, the same table is seen with different instructions,
     /// as a real kitchen is, so a model cannot tell the gaze target from the scene
@@ -54,6 +61,7 @@ impl Default for WorldConfig {
             human_on_task_clips: 50,
             human_wild_clips: 200,
             robot_demos: 10,
+            robot_demos_ood_position: 0,
             tasks_per_scene: 1,
             first_look_s: [0.1, 0.2],
             eye_hand_latency_s: [0.4, 0.7],
@@ -64,10 +72,31 @@ impl Default for WorldConfig {
     }
 }
 
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 /// The most demonstrations of one kind GazeWorld generates.
 const MAX_DEMONSTRATIONS: usize = 100_000;
 
 impl WorldConfig {
+    /// Every robot demonstration: in distribution, then at OOD positions.
+    pub fn robot_demo_count(&self) -> usize {
+        self.robot_demos + self.robot_demos_ood_position
+    }
+
+    /// Every clip and demonstration generation makes (for progress bars).
+    pub fn demonstrations(&self) -> usize {
+        self.human_on_task_clips + self.human_wild_clips + self.robot_demo_count()
+    }
+
+    /// No robot demonstrations (a run whose robot data comes from elsewhere, or none).
+    pub fn without_robot_demos(mut self) -> Self {
+        self.robot_demos = 0;
+        self.robot_demos_ood_position = 0;
+        self
+    }
+
     /// `horizon` is the model's action horizon; `eval_seeds` the scene seeds evaluation
     /// draws (none may be a demonstration's).
     pub fn check(&self, horizon: usize, eval_seeds: Range<u64>, problems: &mut Vec<ConfigProblem>) {
@@ -99,6 +128,7 @@ impl WorldConfig {
             ("human_on_task_clips", self.human_on_task_clips),
             ("human_wild_clips", self.human_wild_clips),
             ("robot_demos", self.robot_demos),
+            ("robot_demos_ood_position", self.robot_demos_ood_position),
         ] {
             c.check(count <= MAX_DEMONSTRATIONS, key, || {
                 format!("must be at most {MAX_DEMONSTRATIONS}, got {count}")
@@ -124,7 +154,7 @@ impl WorldConfig {
             });
         }
         // Evaluation scenes must never be the scenes robot demonstrations were recorded on.
-        let demos = self.seed..self.seed.saturating_add(self.robot_demos as u64);
+        let demos = self.seed..self.seed.saturating_add(self.robot_demo_count() as u64);
         let trials = eval_seeds;
         c.check(demos.end <= trials.start || trials.end <= demos.start, "seed", || {
             format!(

@@ -11,7 +11,7 @@ use vlia_embodiments::aloha::Aloha;
 use crate::eval::ClosedLoopConfig;
 use crate::human_demo::{HumanClip, HumanDemoConfig, generate_clip_in};
 use crate::render::Renderer;
-use crate::robot_demo::{RobotDemo, record_robot_demo};
+use crate::robot_demo::{RobotDemo, record_expert_episode};
 use crate::scene::{Audience, Scene, Split};
 use crate::sim::SimConfig;
 
@@ -99,7 +99,7 @@ impl GazeWorld {
             eye_hand_latency_s: (config.eye_hand_latency_s[0], config.eye_hand_latency_s[1]),
             ..HumanDemoConfig::default()
         };
-        let total = config.human_on_task_clips + config.human_wild_clips + config.robot_demos;
+        let total = config.demonstrations();
         let mut done = 0;
         // Clip `i` of a source: the scene of `human_clip_scene`, with the hand, timing and
         // eyes of seed `first + i`.
@@ -124,13 +124,20 @@ impl GazeWorld {
             progress(done, total);
         }
         let closed_loop = Self::closed_loop(config);
-        let mut robot = Vec::with_capacity(config.robot_demos);
-        for i in 0..config.robot_demos {
-            let demo = record_robot_demo(config.seed + i as u64, &closed_loop, &mut renderer)?;
+        let mut robot = Vec::with_capacity(config.robot_demo_count());
+        for i in 0..config.robot_demo_count() {
+            let seed = config.seed + i as u64;
+            let split = if i < config.robot_demos {
+                Split::Id
+            } else {
+                Split::OodPosition
+            };
+            let demo =
+                record_expert_episode(Scene::robot(seed, split), &closed_loop, &mut renderer)?;
             if !demo.success {
                 return Err(CoreError::invalid(format!(
-                    "the scripted expert failed robot demo {i} (seed {}): {} steps were not enough",
-                    config.seed + i as u64,
+                    "the scripted expert failed robot demo {i} (seed {seed}, {}): {} steps were not enough",
+                    split.name(),
                     config.max_steps
                 )));
             }

@@ -223,3 +223,40 @@ fn scenes_shared_by_several_tasks_name_each_of_their_objects() {
         single.wild[1].clip.scene.objects
     );
 }
+
+/// The diagnostic robot demonstrations at OOD positions come after the in-distribution
+/// ones, on the OOD-position scenes of their seeds, and count in every total.
+#[test]
+fn robot_demos_at_ood_positions_follow_the_in_distribution_ones() {
+    use vlia_sim::scene::{Scene, Split};
+    let config = WorldConfig {
+        human_on_task_clips: 0,
+        human_wild_clips: 0,
+        robot_demos: 2,
+        robot_demos_ood_position: 2,
+        seed: 40,
+        ..WorldConfig::default()
+    };
+    assert_eq!((config.robot_demo_count(), config.demonstrations()), (4, 4));
+    let world = GazeWorld::generate(&config, |_, _| {}).unwrap();
+    let splits: Vec<Split> = world.robot.iter().map(|d| d.scene.split).collect();
+    assert_eq!(
+        splits,
+        [Split::Id, Split::Id, Split::OodPosition, Split::OodPosition]
+    );
+    for (i, demo) in world.robot.iter().enumerate() {
+        assert_eq!(demo.scene, Scene::robot(40 + i as u64, splits[i]));
+        assert!(demo.success, "demo {i}");
+    }
+    assert_eq!(world.frames(Source::Robot).len(), 4);
+    // They are demonstrations: their seeds may not be evaluation seeds either.
+    let mut problems = Vec::new();
+    config.check(16, 43..100, &mut problems);
+    assert!(
+        problems.iter().any(|p| p.message.contains("overlap")),
+        "{problems:?}"
+    );
+    // Left out of a serialised config when unused, so existing configs hash as before.
+    let text = toml::to_string(&WorldConfig::default()).unwrap();
+    assert!(!text.contains("robot_demos_ood_position"), "{text}");
+}

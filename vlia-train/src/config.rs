@@ -465,7 +465,7 @@ impl ExperimentConfig {
             }
         }
         if self.train.steps > 0 {
-            let robot = sources.robot.is_some() || w.robot_demos > 0;
+            let robot = sources.robot.is_some() || w.robot_demo_count() > 0;
             c.check(f >= 1.0 || robot, "robot_demos", || {
                 format!(
                     "post-training draws a share {:.2} of robot samples (data.human_fraction = {f}): set at least 1 demo, or data.human_fraction = 1.0",

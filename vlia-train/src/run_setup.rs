@@ -220,7 +220,7 @@ impl RunSetup {
                 )));
             }
         }
-        let total = world.human_on_task_clips + world.human_wild_clips + world.robot_demos;
+        let total = world.demonstrations();
         let bar = progress.bar(
             total as u64,
             &format!("{}: generating GazeWorld demos", self.config.run.name),
@@ -273,7 +273,7 @@ impl RunSetup {
                 world.human_on_task_clips = 0;
             }
             if datasets.robot.is_some() {
-                world.robot_demos = 0;
+                world = world.without_robot_demos();
             }
             self.sources(self.generate(&world, progress)?)
         } else {

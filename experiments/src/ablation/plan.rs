@@ -82,7 +82,7 @@ fn pretrain_config(variant: &ExperimentConfig) -> ExperimentConfig {
     let data_defaults = vlia_core::data_config::DataConfig::default();
     c.data.human_fraction = data_defaults.human_fraction;
     c.data.posttrain_wild_share = data_defaults.posttrain_wild_share;
-    c.world.robot_demos = 0;
+    c.world = c.world.without_robot_demos();
     for e in &mut c.embodiments {
         e.layout = LayoutKind::ZeroPad;
     }

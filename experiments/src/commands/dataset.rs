@@ -150,8 +150,7 @@ fn write_export(
 ) -> Result<Written, String> {
     let started = Instant::now();
     let world_config = &config.world;
-    let total =
-        world_config.human_on_task_clips + world_config.human_wild_clips + world_config.robot_demos;
+    let total = world_config.demonstrations();
     let generating = bar(total as u64, "generating")?;
     let world = GazeWorld::generate(world_config, |done, _| generating.set_position(done as u64))
         .map_err(|e| e.to_string())?;

@@ -32,8 +32,7 @@ pub fn run(
     let config: ExperimentConfig = load_config(config_path, registry).map_err(|e| e.to_string())?;
     let world_config = &config.world;
     let started = Instant::now();
-    let total =
-        world_config.human_on_task_clips + world_config.human_wild_clips + world_config.robot_demos;
+    let total = world_config.demonstrations();
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template("generating {bar:40} {pos}/{len} demos [{elapsed_precise}]")

@@ -463,6 +463,12 @@ fn check_config_refuses_what_train_refuses() {
             vec!["frozen_backbone_steps", "expert"],
         ),
         (
+            "shared-normalization-zero-pad",
+            micro_config(&dir.0, "shared-normalization-zero-pad", "")
+                .replace("[train]\n", "[data]\nshared_normalization = true\n\n[train]\n"),
+            vec!["data.shared_normalization", "aligned"],
+        ),
+        (
             "devices-without-burn",
             micro_config(&dir.0, "devices-without-burn", "")
                 + "\n[train.distributed]\nengine = \"threads\"\ndevices = [0, 1]\n",

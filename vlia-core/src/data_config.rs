@@ -23,6 +23,12 @@ pub struct DataConfig {
     /// the robot dataset's embodiment (the others are recomputed). Every checkpoint
     /// stores the statistics it was trained with.
     pub norm_stats: NormStatsChoice,
+    /// One set of recomputed statistics for every embodiment, pooled over all their
+    /// samples, instead of one per embodiment (pi0's convention). Only where layouts
+    /// share dimensions (a robot in the `aligned` layout): per embodiment, the same
+    /// 5 cm reach of a wrist and of a gripper becomes different normalised values.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub shared_normalization: bool,
     /// Share of human samples in post-training batches (0.5 is the paper's 1:1).
     pub human_fraction: f64,
     /// Video frame rate that gaze streams are resampled to.
@@ -55,6 +61,7 @@ impl Default for DataConfig {
         DataConfig {
             normalization: NormMode::default(),
             norm_stats: NormStatsChoice::default(),
+            shared_normalization: false,
             human_fraction: 0.5,
             fps: crate::gaze_resample::DEFAULT_FPS,
             gaze_filter: GazeFilterConfig::default(),

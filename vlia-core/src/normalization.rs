@@ -217,28 +217,34 @@ impl DatasetStats {
     /// Statistics of states and actions per embodiment over every `stride`-th frame of
     /// `sources`, taken after `prepare` (e.g. turning actions into deltas) as training
     /// will see them. Only real dimensions count: the embodiment's action mask, and for
-    /// humans the present hand (the samples' loss masks).
+    /// humans the present hand (the samples' loss masks). `pooled`: every embodiment
+    /// gets the statistics of all samples together.
     pub fn of_sources(
         sources: &mut [&mut dyn SampleSource],
         horizon: usize,
         stride: usize,
         prepare: &dyn Fn(&mut Sample),
+        pooled: bool,
     ) -> Result<Self> {
+        let mut names = std::collections::BTreeSet::new();
         let mut builders: BTreeMap<String, (NormStatsBuilder, NormStatsBuilder)> = BTreeMap::new();
         for source in sources.iter_mut() {
             for (episode, n) in source.episode_lengths().into_iter().enumerate() {
                 for t in (0..n).step_by(stride.max(1)) {
                     let mut sample = source.sample_without_image(episode, t, horizon)?;
                     prepare(&mut sample);
-                    let (state, action) =
-                        builders
-                            .entry(sample.embodiment.clone())
-                            .or_insert_with(|| {
-                                (
-                                    NormStatsBuilder::new(UNIFIED_DIM),
-                                    NormStatsBuilder::new(UNIFIED_DIM),
-                                )
-                            });
+                    names.insert(sample.embodiment.clone());
+                    let key = if pooled {
+                        String::new()
+                    } else {
+                        sample.embodiment.clone()
+                    };
+                    let (state, action) = builders.entry(key).or_insert_with(|| {
+                        (
+                            NormStatsBuilder::new(UNIFIED_DIM),
+                            NormStatsBuilder::new(UNIFIED_DIM),
+                        )
+                    });
                     state.push(&sample.state, &sample.loss_mask(0).0)?;
                     for (step, a) in sample.actions.iter().enumerate() {
                         action.push(a, &sample.loss_mask(step).0)?;
@@ -246,7 +252,7 @@ impl DatasetStats {
                 }
             }
         }
-        let embodiments = builders
+        let mut embodiments: BTreeMap<String, EmbodimentStats> = builders
             .into_iter()
             .map(|(name, (state, action))| {
                 let stats = EmbodimentStats {
@@ -256,6 +262,9 @@ impl DatasetStats {
                 (name, stats)
             })
             .collect();
+        if pooled && let Some(all) = embodiments.remove("") {
+            embodiments = names.into_iter().map(|name| (name, all.clone())).collect();
+        }
         Ok(DatasetStats { embodiments })
     }
 

@@ -36,6 +36,7 @@ fn statistics_count_only_real_dimensions() {
         16,
         3,
         &|_| {},
+        false,
     )
     .unwrap();
     let aloha = stats.get("aloha").unwrap();
@@ -52,6 +53,58 @@ fn statistics_count_only_real_dimensions() {
     // Wrist positions are metres in front of the camera.
     let z = human.action.mean[2].max(human.action.mean[24 + 2]);
     assert!(z > 0.2 && z < 1.0, "{z}");
+}
+
+/// Pooled statistics are those of every embodiment's samples together: each embodiment
+/// gets the same, with the counts added and the means count-weighted.
+#[test]
+fn pooled_statistics_are_every_embodiments_together() {
+    let stats = |pooled: bool| {
+        let mut sources = small_world().into_sources(Arc::new(Aloha::new(LayoutKind::Aligned)));
+        DatasetStats::of_sources(
+            &mut [sources.posttrain_human.as_mut(), sources.robot.as_mut()],
+            16,
+            3,
+            &|_| {},
+            pooled,
+        )
+        .unwrap()
+    };
+    let (apart, pooled) = (stats(false), stats(true));
+    let names: Vec<&String> = pooled.embodiments.keys().collect();
+    assert_eq!(names, apart.embodiments.keys().collect::<Vec<_>>());
+    assert_eq!(
+        pooled.get("aloha").unwrap(),
+        pooled.get("human_hands").unwrap()
+    );
+    let (human, robot) = (
+        apart.get("human_hands").unwrap(),
+        apart.get("aloha").unwrap(),
+    );
+    let all = pooled.get("aloha").unwrap();
+    let mut shared = 0;
+    for (which, all, h, r) in [
+        ("state", &all.state, &human.state, &robot.state),
+        ("action", &all.action, &human.action, &robot.action),
+    ] {
+        for d in 0..all.dim() {
+            assert_eq!(all.count[d], h.count[d] + r.count[d], "{which}[{d}]");
+            if all.count[d] == 0 {
+                continue;
+            }
+            let mean = (h.mean[d] as f64 * h.count[d] as f64
+                + r.mean[d] as f64 * r.count[d] as f64)
+                / all.count[d] as f64;
+            assert!(
+                (all.mean[d] as f64 - mean).abs() < 1e-4,
+                "{which}[{d}]: {} vs {mean}",
+                all.mean[d]
+            );
+            shared += usize::from(h.count[d] > 0 && r.count[d] > 0);
+        }
+    }
+    // The aligned layout shares the wrists' and two fingertips' dimensions.
+    assert!(shared >= 18, "{shared} dimensions shared");
 }
 
 /// The statistics' samples are the training samples but for the frame, which is never

@@ -383,6 +383,17 @@ impl Validate for ExperimentConfig {
             }
             NormStatsChoice::Recompute => {}
         }
+        if self.data.shared_normalization {
+            d.check(self.data.norm_stats == NormStatsChoice::Recompute, "shared_normalization", || {
+                "pools the statistics this run recomputes: set data.norm_stats = \"recompute\", or leave shared_normalization out".into()
+            });
+            let aligned = self.embodiments.iter().any(|e| {
+                e.name != vlia_embodiments::human_hands::NAME && e.layout == LayoutKind::Aligned
+            });
+            d.check(aligned, "shared_normalization", || {
+                "pools every embodiment's statistics, which means something only where their dimensions mean the same: give the robot layout = \"aligned\" in [[embodiments]], or leave shared_normalization out".into()
+            });
+        }
         let mut c = ConfigChecker {
             prefix: "model",
             problems: d.problems,

@@ -482,6 +482,7 @@ impl RunSetup {
             self.config.model.horizon,
             4,
             &|sample| apply_deltas(&masks, sample),
+            self.config.data.shared_normalization,
         )?)
     }
 

@@ -82,6 +82,8 @@ fn pretrain_config(variant: &ExperimentConfig) -> ExperimentConfig {
     let data_defaults = vlia_core::data_config::DataConfig::default();
     c.data.human_fraction = data_defaults.human_fraction;
     c.data.posttrain_wild_share = data_defaults.posttrain_wild_share;
+    // Pre-training's one embodiment pools with nothing (and its layout is reset below).
+    c.data.shared_normalization = data_defaults.shared_normalization;
     c.world = c.world.without_robot_demos();
     for e in &mut c.embodiments {
         e.layout = LayoutKind::ZeroPad;

@@ -151,6 +151,14 @@ impl NormStatsBuilder {
         Ok(())
     }
 
+    /// Adds every value `other` received (the builders must have the same dimension).
+    pub fn absorb(&mut self, other: NormStatsBuilder) {
+        debug_assert_eq!(self.values.len(), other.values.len());
+        for (mine, theirs) in self.values.iter_mut().zip(other.values) {
+            mine.extend(theirs);
+        }
+    }
+
     /// The statistics. Dimensions that never received a value get identity statistics
     /// (mean 0, std 1, quantiles -1/1) and a count of 0.
     pub fn finish(mut self) -> NormStats {
@@ -226,25 +234,21 @@ impl DatasetStats {
         prepare: &dyn Fn(&mut Sample),
         pooled: bool,
     ) -> Result<Self> {
-        let mut names = std::collections::BTreeSet::new();
         let mut builders: BTreeMap<String, (NormStatsBuilder, NormStatsBuilder)> = BTreeMap::new();
         for source in sources.iter_mut() {
             for (episode, n) in source.episode_lengths().into_iter().enumerate() {
                 for t in (0..n).step_by(stride.max(1)) {
                     let mut sample = source.sample_without_image(episode, t, horizon)?;
                     prepare(&mut sample);
-                    names.insert(sample.embodiment.clone());
-                    let key = if pooled {
-                        String::new()
-                    } else {
-                        sample.embodiment.clone()
-                    };
-                    let (state, action) = builders.entry(key).or_insert_with(|| {
-                        (
-                            NormStatsBuilder::new(UNIFIED_DIM),
-                            NormStatsBuilder::new(UNIFIED_DIM),
-                        )
-                    });
+                    let (state, action) =
+                        builders
+                            .entry(sample.embodiment.clone())
+                            .or_insert_with(|| {
+                                (
+                                    NormStatsBuilder::new(UNIFIED_DIM),
+                                    NormStatsBuilder::new(UNIFIED_DIM),
+                                )
+                            });
                     state.push(&sample.state, &sample.loss_mask(0).0)?;
                     for (step, a) in sample.actions.iter().enumerate() {
                         action.push(a, &sample.loss_mask(step).0)?;
@@ -252,19 +256,28 @@ impl DatasetStats {
                 }
             }
         }
-        let mut embodiments: BTreeMap<String, EmbodimentStats> = builders
-            .into_iter()
-            .map(|(name, (state, action))| {
-                let stats = EmbodimentStats {
-                    state: state.finish(),
-                    action: action.finish(),
-                };
-                (name, stats)
-            })
-            .collect();
-        if pooled && let Some(all) = embodiments.remove("") {
-            embodiments = names.into_iter().map(|name| (name, all.clone())).collect();
-        }
+        let finish = |(state, action): (NormStatsBuilder, NormStatsBuilder)| EmbodimentStats {
+            state: state.finish(),
+            action: action.finish(),
+        };
+        let embodiments = if pooled {
+            let names: Vec<String> = builders.keys().cloned().collect();
+            let mut all = (
+                NormStatsBuilder::new(UNIFIED_DIM),
+                NormStatsBuilder::new(UNIFIED_DIM),
+            );
+            for (state, action) in builders.into_values() {
+                all.0.absorb(state);
+                all.1.absorb(action);
+            }
+            let all = finish(all);
+            names.into_iter().map(|name| (name, all.clone())).collect()
+        } else {
+            builders
+                .into_iter()
+                .map(|(name, parts)| (name, finish(parts)))
+                .collect()
+        };
         Ok(DatasetStats { embodiments })
     }
 

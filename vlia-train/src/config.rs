@@ -198,6 +198,17 @@ pub enum DistributedEngine {
     Burn,
 }
 
+impl DistributedEngine {
+    /// The name a config gives it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DistributedEngine::Threads => "threads",
+            DistributedEngine::Mpi => "mpi",
+            DistributedEngine::Burn => "burn",
+        }
+    }
+}
+
 /// `[train.lora]`: LoRA adapters (Burn's `Lora`: `W + alpha / rank * A B`, B starting at 0)
 /// on the projections named in `targets`. Every other weight is frozen, except the parts
 /// listed in `fully_trained`.
@@ -839,6 +850,25 @@ mod load_tests {
             ]
         );
         assert!(err.problems[0].message.contains("at least 1, got 0"));
+    }
+
+    #[test]
+    fn engine_names_are_the_config_spellings() {
+        for engine in [
+            DistributedEngine::Threads,
+            DistributedEngine::Mpi,
+            DistributedEngine::Burn,
+        ] {
+            let config = DistributedConfig {
+                engine,
+                ..DistributedConfig::default()
+            };
+            let text = toml::to_string(&config).unwrap();
+            assert!(
+                text.contains(&format!("engine = \"{}\"", engine.as_str())),
+                "{text}"
+            );
+        }
     }
 
     #[test]

@@ -80,20 +80,12 @@ fn start_ranks(engine: DistributedEngine) -> Result<(Option<MpiJob>, Ranks), Str
             if let Some(size) = launcher_world_size().filter(|&n| n > 1) {
                 return Err(format!(
                     "started by mpirun as one of {size} ranks, but train.distributed.engine is {:?}: every rank would train on its own; set [train.distributed] engine = \"mpi\"",
-                    engine_name(engine)
+                    engine.as_str()
                 ));
             }
             Ok((None, Ranks::single()))
         }
         DistributedEngine::Mpi => start_mpi(),
-    }
-}
-
-fn engine_name(engine: DistributedEngine) -> &'static str {
-    match engine {
-        DistributedEngine::Threads => "threads",
-        DistributedEngine::Mpi => "mpi",
-        DistributedEngine::Burn => "burn",
     }
 }
 

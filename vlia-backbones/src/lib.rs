@@ -29,4 +29,4 @@ pub mod tokenizer;
 
 pub use error::BackboneError;
 pub use kv_cache::KvCache;
-pub use paligemma::{PaliGemma, PaliGemmaConfig};
+pub use paligemma::{PaliGemma, PaliGemmaConfig, PrefixCache};

@@ -146,37 +146,63 @@ impl PaliGemma {
 #[derive(Clone, Debug)]
 pub struct PrefixCache {
     pub kv: KvCache,
-    /// Per sample, per prefix position (each camera's image tokens, then text tokens).
+    /// Per sample, per key in the cache (each kept camera's image tokens, then text
+    /// tokens).
     pub valid: Vec<Vec<bool>>,
+    /// The position after the prefix in the full layout (every camera's block, then the
+    /// text): where the tokens fed after it continue, whether or not blocks were dropped.
+    pub next_position: usize,
 }
 
-impl vlia_core::Backbone for PaliGemma {
-    type Cache = PrefixCache;
-
-    /// `[camera 1 tokens] .. [camera C tokens][text tokens]` in one bidirectional block,
-    /// every camera through the same vision tower (as pi0 does); absent cameras' and
-    /// padded text positions are masked out as keys.
-    fn encode_prefix(
+impl PaliGemma {
+    /// [`vlia_core::Backbone::encode_prefix`] over the camera blocks `kept` marks (every
+    /// camera a sample has must be kept). Each kept token keeps the position it has in the
+    /// full layout, so dropping a block that every sample lacks changes no attention score:
+    /// its keys were masked, and rotary positions depend only on position differences.
+    pub fn encode_prefix_blocks(
         &self,
         images: Tensor<5>,
         image_present: &[Vec<bool>],
+        kept: &[bool],
         tokens: Tensor<2, Int>,
         token_valid: &[Vec<bool>],
     ) -> PrefixCache {
         let [b, cameras, channels, h, w] = images.dims();
-        let image = self
-            .present_image_embeddings(images.reshape([b * cameras, channels, h, w]), image_present);
+        let device = images.device();
+        let kept_cameras: Vec<usize> = (0..cameras).filter(|&c| kept[c]).collect();
+        let present: Vec<Vec<bool>> = image_present
+            .iter()
+            .map(|row| kept_cameras.iter().map(|&c| row[c]).collect())
+            .collect();
+        let images = if kept_cameras.len() == cameras {
+            images
+        } else {
+            let ids: Vec<i64> = kept_cameras.iter().map(|&c| c as i64).collect();
+            images.select(1, Tensor::<1, Int>::from_ints(ids.as_slice(), &device))
+        };
+        let n = kept_cameras.len();
+        let image =
+            self.present_image_embeddings(images.reshape([b * n, channels, h, w]), &present);
         let [_, patches, width] = image.dims();
+        let text_len = tokens.dims()[1];
         let embeds = Tensor::cat(
             vec![
-                image.reshape([b, cameras * patches, width]),
+                image.reshape([b, n * patches, width]),
                 self.decoder.embed(tokens),
             ],
             1,
         );
         let p = embeds.dims()[1];
-        let device = embeds.device();
-        let valid: Vec<Vec<bool>> = image_present
+        let full = cameras * patches;
+        let layout: Vec<i64> = kept_cameras
+            .iter()
+            .flat_map(|&c| (c * patches..(c + 1) * patches).map(|i| i as i64))
+            .chain((full..full + text_len).map(|i| i as i64))
+            .collect();
+        let positions = Tensor::<1, Int>::from_ints(layout.as_slice(), &device)
+            .reshape([1, p])
+            .repeat_dim(0, b);
+        let valid: Vec<Vec<bool>> = present
             .iter()
             .zip(token_valid)
             .map(|(present, text)| {
@@ -195,8 +221,39 @@ impl vlia_core::Backbone for PaliGemma {
             Tensor::<1, Bool>::from_bool(TensorData::new(masked, [b * p * p]), &device)
                 .reshape([b, 1, p, p])
         });
-        let (_, kv) = self.decode(embeds, crate::mask::positions(b, 0, p, &device), mask, None);
-        PrefixCache { kv, valid }
+        let (_, kv) = self.decode(embeds, positions, mask, None);
+        PrefixCache {
+            kv,
+            valid,
+            next_position: full + text_len,
+        }
+    }
+}
+
+impl vlia_core::Backbone for PaliGemma {
+    type Cache = PrefixCache;
+
+    /// `[camera 1 tokens] .. [camera C tokens][text tokens]` in one bidirectional block,
+    /// every camera through the same vision tower (as pi0 does); absent cameras' and
+    /// padded text positions are masked out as keys. A camera that no sample of the batch
+    /// has is left out of the sequence (human clips lack the wrist views: a batch of them
+    /// costs what a one-camera batch costs), with the same result.
+    fn encode_prefix(
+        &self,
+        images: Tensor<5>,
+        image_present: &[Vec<bool>],
+        tokens: Tensor<2, Int>,
+        token_valid: &[Vec<bool>],
+    ) -> PrefixCache {
+        let cameras = images.dims()[1];
+        let mut kept: Vec<bool> = (0..cameras)
+            .map(|c| image_present.iter().any(|row| row[c]))
+            .collect();
+        if !kept.contains(&true) {
+            // Nothing to attend to at all; keep the layout's first block, masked.
+            kept[0] = true;
+        }
+        self.encode_prefix_blocks(images, image_present, &kept, tokens, token_valid)
     }
 
     fn width(&self) -> usize {

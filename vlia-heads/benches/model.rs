@@ -17,8 +17,8 @@
 //! on one CPU thread.
 //!
 //! `-- cameras` times `small`'s inference with 1 camera, 3 cameras, and 3 cameras of
-//! which the two wrist views are absent (masked: the vision tower skips them), in one
-//! run, with the ratios to one camera.
+//! which the two wrist views are absent (no sample of the batch has them, so their blocks
+//! are left out of the sequence), in one run, with the ratios to one camera.
 
 use std::time::{Duration, Instant};
 

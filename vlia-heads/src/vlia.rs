@@ -26,7 +26,7 @@ use rand_distr::{Distribution, StandardNormal};
 use vlia_backbones::fused::linear::linear;
 use vlia_backbones::gemma::{embedding_initializer, embedding_std};
 use vlia_backbones::mask::positions;
-use vlia_backbones::{KvCache, PaliGemma, PaliGemmaConfig};
+use vlia_backbones::{KvCache, PaliGemma, PaliGemmaConfig, PrefixCache};
 
 use crate::flow_expert::ExpertContext;
 use crate::flow_expert::{FlowExpert, FlowExpertConfig};
@@ -299,15 +299,15 @@ impl Vlia {
         }
     }
 
-    /// Runs the prefix once; returns its cache and, per sample, which keys are real.
-    fn prefix(&self, inputs: &VliaInputs) -> (KvCache, Vec<Vec<bool>>) {
-        let prefix = self.vlm.encode_prefix(
+    /// Runs the prefix once: its cache, per sample which keys are real, and the position
+    /// the tokens after it continue from.
+    fn prefix(&self, inputs: &VliaInputs) -> PrefixCache {
+        self.vlm.encode_prefix(
             inputs.images.clone(),
             &inputs.image_present,
             inputs.text.clone(),
             &inputs.text_valid,
-        );
-        (prefix.kv, prefix.valid)
+        )
     }
 
     /// Feeds one token per sample at `position`; returns its hidden state.
@@ -329,7 +329,8 @@ impl Vlia {
             .decode(embed, positions(b, position, 1, &device), mask, Some(cache))
     }
 
-    /// Decodes the intention tokens after the prefix. `choose(step, logits)` picks each
+    /// Decodes the intention tokens after the prefix, from position `start`.
+    /// `choose(step, logits)` picks each
     /// step's tokens from its logits `[B, classes]`. Returns the logits `[B, K, classes]`,
     /// the chosen tokens and the cache over prefix + intention; with `feed_last` false the
     /// last token is not fed (its keys and values are only for the expert), and the cache
@@ -338,6 +339,7 @@ impl Vlia {
         &self,
         mut cache: KvCache,
         valid: &[Vec<bool>],
+        start: usize,
         feed_last: bool,
         mut choose: impl FnMut(usize, Tensor<2>) -> Vec<u32>,
     ) -> (Option<Tensor<3>>, Vec<Vec<u32>>, KvCache) {
@@ -346,7 +348,6 @@ impl Vlia {
         if k == 0 {
             return (None, vec![Vec::new(); b], cache);
         }
-        let p = cache.len();
         let w = self.width();
         let device = self.intention_start.val().device();
         let mut input = self
@@ -357,7 +358,7 @@ impl Vlia {
         let mut logits = Vec::with_capacity(k);
         let mut tokens = vec![Vec::with_capacity(k); b];
         for step in 0..k + usize::from(feed_last) {
-            let (hidden, next) = self.step(input, p + step, cache, valid);
+            let (hidden, next) = self.step(input, start + step, cache, valid);
             cache = next;
             if step == k {
                 break; // the last token is fed only for its keys and values
@@ -401,12 +402,13 @@ impl Vlia {
     }
 
     /// The expert's conditioning: the cache, its mask, positions after the intention
-    /// slots (present or not), the embodiment and its real dimensions.
+    /// slots (present or not) that follow the prefix's `prefix_end`, the embodiment and
+    /// its real dimensions.
     fn expert_context(
         &self,
         cache: KvCache,
         context_valid: &[Vec<bool>],
-        prefix_len: usize,
+        prefix_end: usize,
         inputs: &VliaInputs,
     ) -> ExpertContext {
         let b = context_valid.len();
@@ -416,7 +418,7 @@ impl Vlia {
             mask: self.expert_mask(context_valid, &device),
             positions: positions(
                 b,
-                prefix_len + self.slots(),
+                prefix_end + self.slots(),
                 1 + self.expert.horizon,
                 &device,
             ),
@@ -475,21 +477,31 @@ impl Vlia {
     ) -> VliaLoss {
         let device = inputs.states.device();
         let b = inputs.text_valid.len();
-        let (cache, valid) = self.prefix(inputs);
+        let PrefixCache {
+            kv: cache,
+            valid,
+            next_position,
+        } = self.prefix(inputs);
         // An action loss without weight has no gradient: the expert is not run
         // (grounding), and neither is the last intention token, whose keys and values only
         // the expert reads.
         let trains_actions = settings.trains_actions();
-        let (logits, _, cache) = self.intention(cache, &valid, trains_actions, |step, logits| {
-            let predicted: Vec<u32> = argmax_rows(logits);
-            (0..b)
-                .map(|i| match &targets.given[i] {
-                    _ if targets.gaze_valid[i] => targets.intention[i][step],
-                    Some(given) => given[step],
-                    None => predicted[i],
-                })
-                .collect()
-        });
+        let (logits, _, cache) = self.intention(
+            cache,
+            &valid,
+            next_position,
+            trains_actions,
+            |step, logits| {
+                let predicted: Vec<u32> = argmax_rows(logits);
+                (0..b)
+                    .map(|i| match &targets.given[i] {
+                        _ if targets.gaze_valid[i] => targets.intention[i][step],
+                        Some(given) => given[step],
+                        None => predicted[i],
+                    })
+                    .collect()
+            },
+        );
         let intent = match logits {
             Some(logits) => {
                 let k = self.intention_tokens;
@@ -518,7 +530,15 @@ impl Vlia {
             None => Tensor::<1>::zeros([1], &device),
         };
         let action = if trains_actions {
-            self.action_loss(cache, &valid, inputs, targets, settings, draws)
+            self.action_loss(
+                cache,
+                &valid,
+                next_position,
+                inputs,
+                targets,
+                settings,
+                draws,
+            )
         } else {
             Tensor::<1>::zeros([1], &device)
         };
@@ -535,11 +555,13 @@ impl Vlia {
     }
 
     /// The flow-matching loss of the expert on `cache`: the prefix, whose keys' validity
-    /// is `valid`, then the intention tokens.
+    /// is `valid` and whose layout ends at `prefix_end`, then the intention tokens.
+    #[allow(clippy::too_many_arguments)]
     fn action_loss(
         &self,
         cache: KvCache,
         valid: &[Vec<bool>],
+        prefix_end: usize,
         inputs: &VliaInputs,
         targets: &VliaTargets,
         settings: &VliaSettings,
@@ -547,7 +569,6 @@ impl Vlia {
     ) -> Tensor<1> {
         let device = inputs.states.device();
         let b = valid.len();
-        let prefix_len = valid.first().map_or(0, Vec::len);
         // Which samples' experts see the intention tokens.
         let use_intention: Vec<bool> = (0..b)
             .map(|i| {
@@ -569,7 +590,7 @@ impl Vlia {
         let [_, h, d] = targets.actions.dims();
         let noise = Tensor::<1>::from_floats(draws.noise.as_slice(), &device).reshape([b, h, d]);
         let time = Tensor::<1>::from_floats(draws.times.as_slice(), &device);
-        let context = self.expert_context(cache, &context_valid, prefix_len, inputs);
+        let context = self.expert_context(cache, &context_valid, prefix_end, inputs);
         self.expert.loss(
             &context,
             inputs.states.clone(),
@@ -595,16 +616,23 @@ impl Vlia {
         let device = inputs.states.device();
         let b = inputs.text_valid.len();
         let started = Instant::now();
-        let (cache, valid) = self.prefix(inputs);
+        let PrefixCache {
+            kv: cache,
+            valid,
+            next_position,
+        } = self.prefix(inputs);
         let _ = device.sync();
         let prefix_time = started.elapsed();
-        let p = cache.len();
 
         let started = Instant::now();
         let (cache, intention, intention_probs, context_valid) = if cot && self.intention_tokens > 0
         {
-            let (logits, tokens, cache) =
-                self.intention(cache, &valid, true, |step, logits| match choice {
+            let (logits, tokens, cache) = self.intention(
+                cache,
+                &valid,
+                next_position,
+                true,
+                |step, logits| match choice {
                     IntentionChoice::Sample { temperature } if *temperature > 0.0 => {
                         sample_rows(logits, *temperature, rng)
                     }
@@ -613,7 +641,8 @@ impl Vlia {
                         .map(|row| row.get(step).copied().unwrap_or(0))
                         .collect(),
                     _ => argmax_rows(logits),
-                });
+                },
+            );
             let probs = logits.map(probabilities).unwrap_or_default();
             let context: Vec<Vec<bool>> = valid
                 .iter()
@@ -632,7 +661,7 @@ impl Vlia {
         let intention_time = started.elapsed();
 
         let started = Instant::now();
-        let context = self.expert_context(cache, &context_valid, p, inputs);
+        let context = self.expert_context(cache, &context_valid, next_position, inputs);
         let actions =
             self.expert
                 .sample(&context, inputs.states.clone(), noise, settings.euler_steps);

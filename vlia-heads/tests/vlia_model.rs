@@ -1,6 +1,7 @@
 //! The composed model on the `tiny` preset: the cached CoT inference path equals one
 //! uncached forward pass (with one camera, and with three of which some samples lack
-//! some), masks cut gradients exactly where they should, a loss without
+//! some, or every sample lacks one), a camera no sample has is left out with the same
+//! loss, masks cut gradients exactly where they should, a loss without
 //! action weight (grounding) skips the expert and nothing else, and the model overfits a
 //! batch.
 
@@ -12,7 +13,8 @@ use vlia_backbones::PaliGemmaConfig;
 use vlia_backbones::mask::{block_causal_mask, positions};
 use vlia_heads::flow_expert::{ExpertContext, FlowExpertConfig};
 use vlia_heads::vlia::{
-    IntentionChoice, Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets, normal_tensor,
+    IntentionChoice, LossDraws, LossShare, Vlia, VliaConfig, VliaInputs, VliaSettings, VliaTargets,
+    normal_tensor,
 };
 
 const H: usize = 4;
@@ -37,18 +39,30 @@ fn settings() -> VliaSettings {
 }
 
 /// Which of three cameras each sample of the batch has (the gaze camera always).
-const PRESENT: [[bool; 3]; 3] = [[true, true, true], [true, false, true], [true, true, false]];
+type Present = [[bool; 3]; 3];
+const PRESENT: Present = [[true, true, true], [true, false, true], [true, true, false]];
+/// No sample has the third camera (as a batch of human clips lacks a wrist view).
+const NONE_HAS_THE_THIRD: Present = [
+    [true, true, false],
+    [true, false, false],
+    [true, true, false],
+];
 
 fn batch(device: &Device, seed: u64) -> (VliaInputs, VliaTargets) {
-    batch_with_cameras(device, seed, 1)
+    batch_with_cameras(device, seed, 1, &PRESENT)
 }
 
-/// The test batch with `cameras` cameras, present as [`PRESENT`] says.
-fn batch_with_cameras(device: &Device, seed: u64, cameras: usize) -> (VliaInputs, VliaTargets) {
+/// The test batch with `cameras` cameras, present as `present` says.
+fn batch_with_cameras(
+    device: &Device,
+    seed: u64,
+    cameras: usize,
+    present: &Present,
+) -> (VliaInputs, VliaTargets) {
     let mut rng = StdRng::seed_from_u64(seed);
     let b = 3;
     let images = normal_tensor(&mut rng, [b, cameras, 3, 32, 32], device).clamp(-1.0, 1.0);
-    let image_present = PRESENT.iter().map(|row| row[..cameras].to_vec()).collect();
+    let image_present = present.iter().map(|row| row[..cameras].to_vec()).collect();
     let text = Tensor::<2, Int>::from_ints(
         [[3, 4, 5, 0, 0], [6, 7, 8, 9, 10], [11, 12, 0, 0, 0]],
         device,
@@ -97,15 +111,18 @@ fn batch_with_cameras(device: &Device, seed: u64, cameras: usize) -> (VliaInputs
 
 #[test]
 fn cached_inference_equals_an_uncached_full_forward() {
-    for cameras in [1, 3] {
-        cached_equals_uncached(cameras);
+    for (cameras, present) in [(1, PRESENT), (3, PRESENT), (3, NONE_HAS_THE_THIRD)] {
+        cached_equals_uncached(cameras, &present);
     }
 }
 
-fn cached_equals_uncached(cameras: usize) {
+/// The cached path against one uncached pass over every camera's block in place: with
+/// `NONE_HAS_THE_THIRD`, the cached prefix leaves that block out, the reference keeps it
+/// masked.
+fn cached_equals_uncached(cameras: usize, present: &Present) {
     let device = Device::flex();
     let model: Vlia = config().init(&device).unwrap();
-    let (inputs, _) = batch_with_cameras(&device, 1, cameras);
+    let (inputs, _) = batch_with_cameras(&device, 1, cameras, present);
     let mut rng = StdRng::seed_from_u64(5);
     let noise = normal_tensor(&mut rng, [3, H, 48], &device);
     let out = model.infer(
@@ -133,7 +150,7 @@ fn cached_equals_uncached(cameras: usize) {
     let [b, p, w] = prefix.dims();
     let masked_key = |i: usize, k: usize| {
         if k < cameras * patches {
-            !PRESENT[i][k / patches]
+            !present[i][k / patches]
         } else {
             k < p && !inputs_text_valid(i, k - (p - T))
         }
@@ -217,7 +234,7 @@ fn cached_equals_uncached(cameras: usize) {
     let diff = (x - out.actions).abs().max().into_scalar::<f32>();
     assert!(
         diff < 1e-4,
-        "{cameras} cameras: cached vs uncached actions differ by {diff}"
+        "{cameras} cameras present as {present:?}: cached vs uncached actions differ by {diff}"
     );
 }
 
@@ -226,7 +243,7 @@ fn cached_equals_uncached(cameras: usize) {
 fn an_absent_cameras_pixels_change_nothing() {
     let device = Device::flex();
     let model: Vlia = config().init(&device).unwrap();
-    let (inputs, _) = batch_with_cameras(&device, 6, 3);
+    let (inputs, _) = batch_with_cameras(&device, 6, 3, &PRESENT);
     let answer = |images: Tensor<5>| {
         let mut rng = StdRng::seed_from_u64(5);
         let noise = normal_tensor(&mut rng, [3, H, 48], &device);
@@ -261,6 +278,99 @@ fn an_absent_cameras_pixels_change_nothing() {
         .clone()
         .slice_assign([0..1, 1..2, 0..3, 0..32, 0..32], other);
     assert_ne!(answer(inputs.images.clone()).1, answer(present).1);
+}
+
+/// A camera that no sample of a batch has is left out of the prefix, and the losses are
+/// those of the layout that keeps it: the same three samples beside a fourth that has
+/// the camera (so nothing is left out) but whose losses are masked away.
+#[test]
+fn a_camera_no_sample_has_is_left_out_with_the_same_loss() {
+    let device = Device::flex();
+    let model: Vlia = config().init(&device).unwrap();
+    let (inputs, targets) = batch_with_cameras(&device, 3, 3, &NONE_HAS_THE_THIRD);
+    let mut rng = StdRng::seed_from_u64(4);
+    let draws = LossDraws::draw(&mut rng, 4, H * 48, 0.0);
+    let first_three = LossDraws {
+        dropped: draws.dropped[..3].to_vec(),
+        noise: draws.noise[..3 * H * 48].to_vec(),
+        times: draws.times[..3].to_vec(),
+    };
+    let left_out = model.loss_with(
+        &inputs,
+        &targets,
+        &settings(),
+        &first_three,
+        LossShare::WHOLE,
+    );
+
+    let extra = |t: Tensor<3>| Tensor::cat(vec![t.clone(), t.narrow(0, 0, 1)], 0);
+    let fourth_images = normal_tensor(&mut rng, [1, 3, 3, 32, 32], &device).clamp(-1.0, 1.0);
+    let mut image_present = inputs.image_present.clone();
+    image_present.push(vec![true; 3]);
+    let mut text_valid = inputs.text_valid.clone();
+    text_valid.push(vec![true, false, false, false, false]);
+    let inputs4 = VliaInputs {
+        images: Tensor::cat(vec![inputs.images.clone(), fourth_images], 0),
+        image_present,
+        text: Tensor::cat(
+            vec![
+                inputs.text.clone(),
+                Tensor::<2, Int>::from_ints([[3, 0, 0, 0, 0]], &device),
+            ],
+            0,
+        ),
+        text_valid,
+        states: Tensor::cat(
+            vec![inputs.states.clone(), inputs.states.narrow(0, 0, 1)],
+            0,
+        ),
+        embodiments: Tensor::cat(
+            vec![
+                inputs.embodiments.clone(),
+                Tensor::<1, Int>::from_ints([0], &device),
+            ],
+            0,
+        ),
+        action_dims: Tensor::cat(
+            vec![
+                inputs.action_dims.clone(),
+                inputs.action_dims.narrow(0, 0, 1),
+            ],
+            0,
+        ),
+    };
+    let mut intention = targets.intention.clone();
+    intention.push(vec![0; K]);
+    let mut gaze_valid = targets.gaze_valid.clone();
+    gaze_valid.push(false);
+    let mut given = targets.given.clone();
+    given.push(None);
+    let targets4 = VliaTargets {
+        actions: extra(targets.actions.clone()),
+        action_mask: Tensor::cat(
+            vec![
+                targets.action_mask.clone(),
+                Tensor::zeros([1, H, 48], &device),
+            ],
+            0,
+        ),
+        intention_soft: None,
+        intention,
+        gaze_valid,
+        given,
+    };
+    let kept = model.loss_with(&inputs4, &targets4, &settings(), &draws, LossShare::WHOLE);
+    for (what, a, b) in [
+        ("action", left_out.action, kept.action),
+        ("intention", left_out.intent, kept.intent),
+    ] {
+        let (a, b) = (a.into_scalar::<f32>(), b.into_scalar::<f32>());
+        assert!(a > 0.0, "{what} loss {a}");
+        assert!(
+            (a - b).abs() <= 1e-5 * a.abs().max(1.0),
+            "{what} loss: {a} with the camera left out, {b} with it kept"
+        );
+    }
 }
 
 fn inputs_text_valid(row: usize, k: usize) -> bool {

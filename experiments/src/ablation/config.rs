@@ -282,15 +282,18 @@ mod tests {
         assert!(message.contains("no variant `theirs`"), "{message}");
     }
 
-    /// The wrist-camera study extends the main ablation: its base and presets, its own
-    /// rows, each a valid config.
+    /// The wrist-camera study extends the main ablation: its base and presets (and a
+    /// preset of its own), its own rows, each a valid config.
     #[test]
     fn an_ablation_extends_another_files_base_and_presets() {
         let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
         let main = AblationConfig::load(&configs.join("ablation.toml")).unwrap();
         let study = AblationConfig::load(&configs.join("ablation_wrist_cameras.toml")).unwrap();
         assert_eq!(study.base, main.base);
-        assert_eq!(study.presets, main.presets);
+        for (name, preset) in &main.presets {
+            assert_eq!(study.presets.get(name), Some(preset), "preset `{name}`");
+        }
+        assert!(study.presets.contains_key("budget"));
         assert_eq!(study.variants.len(), 4);
         let registry = vlia_embodiments::builtin_registry();
         let (_, full) = study.preset(Some("full")).unwrap();

@@ -10,6 +10,7 @@
 
 pub mod activation;
 pub mod attention;
+pub mod camera_groups;
 pub mod error;
 pub mod fused;
 pub mod gemma;

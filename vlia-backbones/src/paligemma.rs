@@ -5,6 +5,7 @@
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 
+use crate::camera_groups::{camera_groups, merge_rows, pad_to_layout, union};
 use crate::fused::linear::linear;
 use crate::gemma::{Gemma, GemmaConfig};
 use crate::kv_cache::KvCache;
@@ -235,9 +236,11 @@ impl vlia_core::Backbone for PaliGemma {
 
     /// `[camera 1 tokens] .. [camera C tokens][text tokens]` in one bidirectional block,
     /// every camera through the same vision tower (as pi0 does); absent cameras' and
-    /// padded text positions are masked out as keys. A camera that no sample of the batch
-    /// has is left out of the sequence (human clips lack the wrist views: a batch of them
-    /// costs what a one-camera batch costs), with the same result.
+    /// padded text positions are masked out as keys. Samples are run in groups of the
+    /// same camera set, each over its own cameras' blocks only (a human clip lacks the
+    /// wrist views: its prefix costs what one camera costs, in a batch of robot frames
+    /// too); a camera that no sample has is left out of the cache, and the blocks a group
+    /// lacks are zeros there, never attended to. The result is that of the full layout.
     fn encode_prefix(
         &self,
         images: Tensor<5>,
@@ -245,15 +248,57 @@ impl vlia_core::Backbone for PaliGemma {
         tokens: Tensor<2, Int>,
         token_valid: &[Vec<bool>],
     ) -> PrefixCache {
-        let cameras = images.dims()[1];
-        let mut kept: Vec<bool> = (0..cameras)
-            .map(|c| image_present.iter().any(|row| row[c]))
-            .collect();
-        if !kept.contains(&true) {
-            // Nothing to attend to at all; keep the layout's first block, masked.
-            kept[0] = true;
+        let groups = camera_groups(image_present);
+        let kept = union(&groups);
+        if let [group] = groups.as_slice() {
+            return self.encode_prefix_blocks(
+                images,
+                image_present,
+                &group.cameras,
+                tokens,
+                token_valid,
+            );
         }
-        self.encode_prefix_blocks(images, image_present, &kept, tokens, token_valid)
+        let device = images.device();
+        let patches = self.vision.position_embedding.val().dims()[0];
+        let mut caches = Vec::with_capacity(groups.len());
+        let mut next_position = 0;
+        for group in &groups {
+            let rows: Vec<i64> = group.rows.iter().map(|&r| r as i64).collect();
+            let rows = Tensor::<1, Int>::from_ints(rows.as_slice(), &device);
+            let present: Vec<Vec<bool>> = group
+                .rows
+                .iter()
+                .map(|&r| image_present[r].clone())
+                .collect();
+            let valid: Vec<Vec<bool>> =
+                group.rows.iter().map(|&r| token_valid[r].clone()).collect();
+            let prefix = self.encode_prefix_blocks(
+                images.clone().select(0, rows.clone()),
+                &present,
+                &group.cameras,
+                tokens.clone().select(0, rows),
+                &valid,
+            );
+            next_position = prefix.next_position;
+            caches.push(pad_to_layout(prefix.kv, &group.cameras, &kept, patches));
+        }
+        let valid = image_present
+            .iter()
+            .zip(token_valid)
+            .map(|(present, text)| {
+                (0..kept.len())
+                    .filter(|&c| kept[c])
+                    .flat_map(|c| std::iter::repeat_n(present[c], patches))
+                    .chain(text.iter().copied())
+                    .collect()
+            })
+            .collect();
+        PrefixCache {
+            kv: merge_rows(caches, &groups),
+            valid,
+            next_position,
+        }
     }
 
     fn width(&self) -> usize {

@@ -160,7 +160,7 @@ impl PaliGemma {
     /// camera a sample has must be kept). Each kept token keeps the position it has in the
     /// full layout, so dropping a block that every sample lacks changes no attention score:
     /// its keys were masked, and rotary positions depend only on position differences.
-    pub fn encode_prefix_blocks(
+    fn encode_prefix_blocks(
         &self,
         images: Tensor<5>,
         image_present: &[Vec<bool>],
@@ -203,17 +203,7 @@ impl PaliGemma {
         let positions = Tensor::<1, Int>::from_ints(layout.as_slice(), &device)
             .reshape([1, p])
             .repeat_dim(0, b);
-        let valid: Vec<Vec<bool>> = present
-            .iter()
-            .zip(token_valid)
-            .map(|(present, text)| {
-                present
-                    .iter()
-                    .flat_map(|&camera| std::iter::repeat_n(camera, patches))
-                    .chain(text.iter().copied())
-                    .collect()
-            })
-            .collect();
+        let valid = key_validity(image_present, kept, token_valid, patches);
         let masked: Vec<bool> = valid
             .iter()
             .flat_map(|v| (0..p).flat_map(move |_| v.iter().map(|&ok| !ok)))
@@ -229,6 +219,27 @@ impl PaliGemma {
             next_position: full + text_len,
         }
     }
+}
+
+/// Per sample, which keys of a prefix over the camera blocks `kept` are real: each kept
+/// camera's `patches` keys where the sample has it, then its text tokens' validity.
+fn key_validity(
+    image_present: &[Vec<bool>],
+    kept: &[bool],
+    token_valid: &[Vec<bool>],
+    patches: usize,
+) -> Vec<Vec<bool>> {
+    image_present
+        .iter()
+        .zip(token_valid)
+        .map(|(present, text)| {
+            (0..kept.len())
+                .filter(|&c| kept[c])
+                .flat_map(|c| std::iter::repeat_n(present[c], patches))
+                .chain(text.iter().copied())
+                .collect()
+        })
+        .collect()
 }
 
 impl vlia_core::Backbone for PaliGemma {
@@ -283,20 +294,9 @@ impl vlia_core::Backbone for PaliGemma {
             next_position = prefix.next_position;
             caches.push(pad_to_layout(prefix.kv, &group.cameras, &kept, patches));
         }
-        let valid = image_present
-            .iter()
-            .zip(token_valid)
-            .map(|(present, text)| {
-                (0..kept.len())
-                    .filter(|&c| kept[c])
-                    .flat_map(|c| std::iter::repeat_n(present[c], patches))
-                    .chain(text.iter().copied())
-                    .collect()
-            })
-            .collect();
         PrefixCache {
             kv: merge_rows(caches, &groups),
-            valid,
+            valid: key_validity(image_present, &kept, token_valid, patches),
             next_position,
         }
     }

@@ -103,9 +103,10 @@ enum Command {
         /// A checkpoint written by `vlia train` (`.../checkpoints/step_*.safetensors`).
         #[arg(long)]
         checkpoint: PathBuf,
-        /// The experiment TOML it was trained with (its [eval] section is used).
+        /// An experiment TOML to evaluate under (its [eval] section is used); default: the
+        /// config stored in the checkpoint.
         #[arg(long)]
-        config: PathBuf,
+        config: Option<PathBuf>,
         /// Override the config's chain-of-thought setting (`--cot false` = w/o CoT).
         #[arg(long)]
         cot: Option<bool>,
@@ -126,18 +127,25 @@ enum Command {
         #[arg(long, default_value = "flex")]
         device: vlia_core::DeviceChoice,
     },
-    /// Write a LoRA-trained checkpoint with its adapters merged into the weights, and its
-    /// config without `[train.lora]` beside it (`<out>.toml`), for eval and serve.
+    /// Rewrite a checkpoint for use: LoRA adapters merged into the weights, or only the
+    /// weights the policy acts with (for publishing); its config beside it (`<out>.toml`),
+    /// for eval and serve.
     Export {
-        /// A checkpoint written by `vlia train` with `[train.lora]`.
+        /// A checkpoint written by `vlia train`.
         #[arg(long)]
         checkpoint: PathBuf,
-        /// Where to write the merged checkpoint.
+        /// Where to write the exported checkpoint.
         #[arg(long)]
         out: PathBuf,
-        /// Merge the LoRA adapters into their weights (W + alpha / rank * A B).
+        /// Merge the LoRA adapters into their weights (W + alpha / rank * A B); the config
+        /// loses `[train.lora]`.
         #[arg(long)]
         merge_lora: bool,
+        /// Keep only the weights the policy acts with (the EMA copy when the run kept one),
+        /// without the training copy or the optimiser state: half a finished
+        /// run's checkpoint.
+        #[arg(long)]
+        eval_weights: bool,
         /// Replace output files that already exist (an output is never one of the inputs).
         #[arg(long)]
         force: bool,
@@ -327,7 +335,7 @@ fn main() -> ExitCode {
         } => commands::eval::run(
             &registry,
             &checkpoint,
-            &config,
+            config.as_deref(),
             cot,
             device,
             commands::eval::EvalOutputs {
@@ -341,9 +349,20 @@ fn main() -> ExitCode {
             checkpoint,
             out,
             merge_lora,
+            eval_weights,
             device,
             force,
-        } => commands::export::run(&registry, &checkpoint, &out, merge_lora, force, device),
+        } => commands::export::run(
+            &registry,
+            &checkpoint,
+            &out,
+            vlia_train::export::ExportOptions {
+                merge_lora,
+                eval_weights,
+            },
+            force,
+            device,
+        ),
         Command::Curves { config, device } => commands::curves::run(&registry, &config, device),
         Command::Serve {
             checkpoint,

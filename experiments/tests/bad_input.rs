@@ -571,6 +571,16 @@ fn writers_refuse_special_files_inputs_and_existing_outputs() {
     );
     refused(
         &vlia(&[
+            "export",
+            "--checkpoint",
+            s(&trained),
+            "--out",
+            s(&dir.0.join("weights.safetensors")),
+        ]),
+        &["--merge-lora", "--eval-weights"],
+    );
+    refused(
+        &vlia(&[
             "gen",
             "--config",
             s(&dir.0.join("merged.toml")),

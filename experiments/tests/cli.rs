@@ -684,6 +684,34 @@ fn train_then_eval_the_smoke_config() {
     }
     assert!(run.join("eval/eval.json").exists() && run.join("eval/predictions.png").exists());
 
+    // The eval weights alone, as published: about half a finished run's checkpoint (no
+    // training copy beside the EMA one), evaluated under the config it carries, with the
+    // same report.
+    let published = dir.join("published.safetensors");
+    let full = run.join("checkpoints/step_0000040.safetensors");
+    let out = vlia_in(
+        &dir,
+        &[
+            "export",
+            "--checkpoint",
+            full.to_str().unwrap(),
+            "--out",
+            published.to_str().unwrap(),
+            "--eval-weights",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len();
+    assert!(
+        size(&published) < size(&full) * 55 / 100,
+        "{} of {} bytes",
+        size(&published),
+        size(&full)
+    );
+    let out = vlia_in(&dir, &["eval", "--checkpoint", published.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_eq!(text(&out.stdout), report);
+
     // Videos: one per split and a counterfactual pair. A folder that cannot be made
     // fails the command, naming it, after the numbers are written.
     let checkpoint = run.join("checkpoints/step_0000040.safetensors");

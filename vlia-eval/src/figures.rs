@@ -197,7 +197,15 @@ pub fn grouped_rates(
         RGBColor(140, 86, 75),
     ];
     let groups = rows.len().max(1);
-    let root = BitMapBackend::new(path, (160 * groups as u32 + 200, 520)).into_drawing_area();
+    // Each group as wide as its longest name needs at the 13 px label font (about 7 px
+    // a character), so that neighbouring names never run into each other.
+    let longest = rows
+        .iter()
+        .map(|(n, _)| n.chars().count())
+        .max()
+        .unwrap_or(0) as u32;
+    let group_px = (7 * longest + 24).max(160);
+    let root = BitMapBackend::new(path, (group_px * groups as u32 + 200, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))

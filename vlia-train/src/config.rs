@@ -354,7 +354,7 @@ fn default_embodiments() -> Vec<EmbodimentSpec> {
         },
     ]
 }
-fn default_output_dir() -> PathBuf {
+pub(crate) fn default_output_dir() -> PathBuf {
     PathBuf::from("runs")
 }
 impl Validate for ExperimentConfig {

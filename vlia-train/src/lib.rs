@@ -12,10 +12,10 @@ pub mod device_allreduce;
 pub mod distributed;
 pub mod ema;
 pub mod error;
+pub mod export;
 pub mod grad_allreduce;
 pub mod human_frames;
 pub mod lora;
-pub mod lora_export;
 pub mod metrics_log;
 #[cfg(feature = "mpi")]
 pub mod mpi_collective;

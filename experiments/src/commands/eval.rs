@@ -24,12 +24,20 @@ pub struct EvalOutputs {
 pub fn run(
     registry: &Registry,
     checkpoint: &Path,
-    config_path: &Path,
+    config_path: Option<&Path>,
     cot: Option<bool>,
     device: DeviceChoice,
     outputs: EvalOutputs,
 ) -> Result<(), String> {
-    let (mut config, setup) = super::load_run(registry, config_path)?;
+    // Without a config the checkpoint's own is used.
+    let config = config_path
+        .map(|path| super::load_checked_config(registry, path))
+        .transpose()?;
+    let device = device.device().map_err(|e| e.to_string())?;
+    let trained = TrainedPolicy::load_with(checkpoint, config.as_ref(), registry, &device)
+        .map_err(|e| e.to_string())?;
+    let (setup, model, stats) = (trained.setup, trained.model, trained.stats);
+    let mut config = setup.config.clone();
     if let Some(n) = outputs.videos {
         config.eval.videos = n;
         let mut problems = Vec::new();
@@ -45,23 +53,15 @@ pub fn run(
         if !vlia_eval::recording::ENABLED {
             return Err(vlia_eval::recording::not_built("--record").to_string());
         }
-        vlia_core::output_path::check_output_file(
-            path,
-            "--record",
-            &[checkpoint, config_path],
-            outputs.force,
-        )
-        .map_err(|e| e.to_string())?;
+        let inputs: Vec<&Path> = std::iter::once(checkpoint).chain(config_path).collect();
+        vlia_core::output_path::check_output_file(path, "--record", &inputs, outputs.force)
+            .map_err(|e| e.to_string())?;
     }
     // A recording without videos holds the first episode of each split.
     let traced = match outputs.record {
         Some(_) => config.eval.videos.max(1),
         None => config.eval.videos,
     };
-    let device = device.device().map_err(|e| e.to_string())?;
-    let (model, stats) = TrainedPolicy::load_into(checkpoint, setup.clone(), &device)
-        .map(|t| (t.model, t.stats))
-        .map_err(|e| e.to_string())?;
     let out_dir = config.run.output_dir.join(&config.run.name).join("eval");
     std::fs::create_dir_all(&out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
     let progress = ProgressOutput::Terminal;

@@ -23,16 +23,21 @@ use vlia_train::config::ExperimentConfig;
 /// Reads a config file and derives its run as `vlia train` does; every problem names
 /// the file (`check-config` and the commands that run a config share this).
 pub fn load_run(registry: &Registry, path: &Path) -> Result<(ExperimentConfig, RunSetup), String> {
-    let config: ExperimentConfig = load_config(path, registry).map_err(|e| {
+    let config = load_checked_config(registry, path)?;
+    let setup = RunSetup::new(&config, registry).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok((config, setup))
+}
+
+/// Reads and checks a config file; every problem names the file.
+pub fn load_checked_config(registry: &Registry, path: &Path) -> Result<ExperimentConfig, String> {
+    load_config(path, registry).map_err(|e| {
         let n = e.problems.len();
         format!(
             "{e}\n{n} problem{} found in {}",
             if n == 1 { "" } else { "s" },
             path.display()
         )
-    })?;
-    let setup = RunSetup::new(&config, registry).map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok((config, setup))
+    })
 }
 
 /// The CPU cores this process may use.

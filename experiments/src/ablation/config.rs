@@ -323,6 +323,37 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// The seed study's rows are the main table's `ours` and `pi0-like` at the full preset
+    /// with nothing but the run seed changed.
+    #[test]
+    fn the_seed_study_changes_only_the_seed() {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let main = AblationConfig::load(&configs.join("ablation.toml")).unwrap();
+        let study = AblationConfig::load(&configs.join("ablation_seeds.toml")).unwrap();
+        let registry = vlia_embodiments::builtin_registry();
+        let (_, full) = study.preset(None).unwrap();
+        let (_, main_full) = main.preset(Some("full")).unwrap();
+        assert_eq!(full, main_full, "the study runs the full preset");
+        let main_row = |name: &str| {
+            let variant = main.variants.iter().find(|v| v.name == name).unwrap();
+            main.variant_config(variant, main_full, &registry).unwrap()
+        };
+        let mut seeds = Vec::new();
+        for variant in &study.variants {
+            let mut config = study.variant_config(variant, full, &registry).unwrap();
+            let row = if variant.name.starts_with("ours") {
+                "ours"
+            } else {
+                "pi0-like (no intention)"
+            };
+            seeds.push(config.run.seed);
+            config.run.seed = 0;
+            config.run.name = slug(row);
+            assert_eq!(config, main_row(row), "{}", variant.name);
+        }
+        assert_eq!(seeds, [1, 2, 1, 2]);
+    }
+
     #[test]
     fn slugs_are_folder_safe() {
         assert_eq!(

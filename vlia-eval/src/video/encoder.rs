@@ -23,10 +23,10 @@ pub fn check_ffmpeg() -> Result<()> {
     {
         Ok(s) if s.success() => Ok(()),
         Ok(s) => Err(RunError::Invalid(format!(
-            "eval.videos needs the `ffmpeg` program, and `ffmpeg -version` exited with {s}: repair it (Debian: apt-get install ffmpeg) or set eval.videos = 0"
+            "eval.videos needs the `ffmpeg` program, and `ffmpeg -version` exited with {s}: repair it (Debian: apt-get install ffmpeg) or set eval.videos = 0 (`vlia eval --videos 0`)"
         ))),
         Err(e) => Err(RunError::Invalid(format!(
-            "eval.videos needs the `ffmpeg` program, which could not be started ({e}): install it (Debian: apt-get install ffmpeg) or set eval.videos = 0"
+            "eval.videos needs the `ffmpeg` program, which could not be started ({e}): install it (Debian: apt-get install ffmpeg) or set eval.videos = 0 (`vlia eval --videos 0`)"
         ))),
     }
 }
@@ -54,7 +54,7 @@ impl Encoding {
             .spawn()
             .map_err(|e| {
                 RunError::Invalid(format!(
-                    "rollout videos need the `ffmpeg` program, which could not be started ({e}): install it (Debian: apt-get install ffmpeg) or set eval.videos = 0"
+                    "rollout videos need the `ffmpeg` program, which could not be started ({e}): install it (Debian: apt-get install ffmpeg) or set eval.videos = 0 (`vlia eval --videos 0`)"
                 ))
             })?;
         let stdin = child.stdin.take();

@@ -103,8 +103,9 @@ enum Command {
         /// A checkpoint written by `vlia train` (`.../checkpoints/step_*.safetensors`).
         #[arg(long)]
         checkpoint: PathBuf,
-        /// An experiment TOML to evaluate under (its [eval] section is used); default: the
-        /// config stored in the checkpoint.
+        /// An experiment TOML to evaluate under instead of the checkpoint's own config (its
+        /// [eval], the closed loop, `model.cot` and the output folder are used; what fixes
+        /// the weights' meaning must match).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Override the config's chain-of-thought setting (`--cot false` = w/o CoT).
@@ -142,8 +143,8 @@ enum Command {
         #[arg(long)]
         merge_lora: bool,
         /// Keep only the weights the policy acts with (the EMA copy when the run kept one),
-        /// without the training copy or the optimiser state: half a finished
-        /// run's checkpoint.
+        /// without the training copy or the optimiser state, and drop this machine's paths
+        /// from its config: for publishing.
         #[arg(long)]
         eval_weights: bool,
         /// Replace output files that already exist (an output is never one of the inputs).

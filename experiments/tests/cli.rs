@@ -555,6 +555,36 @@ robot_demos = 3
     );
     let out = eval_in(&dir, merged_config.to_str().unwrap(), &merged_path);
     assert!(out.status.success(), "{}", text(&out.stderr));
+    // Its eval weights alone would keep the adapters: refused without --merge-lora, and
+    // with it the adapters are merged into a plain model.
+    let eval_weights = |extra: &[&str], name: &str| {
+        let out = dir.join(name);
+        let mut args = vec![
+            "export",
+            "--checkpoint",
+            trained_path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--eval-weights",
+        ];
+        args.extend_from_slice(extra);
+        (vlia_in(&dir, &args), out)
+    };
+    let (out, _) = eval_weights(&[], "adapted.safetensors");
+    assert!(!out.status.success());
+    assert!(
+        text(&out.stderr).contains("--merge-lora"),
+        "{}",
+        text(&out.stderr)
+    );
+    let (out, plain) = eval_weights(&["--merge-lora"], "plain.safetensors");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let plain = SafetensorsCheckpoint::open_file(&plain).unwrap();
+    assert!(
+        plain
+            .names()
+            .all(|n| n.starts_with("model.") && !n.contains(".lora."))
+    );
     // A checkpoint without adapters has nothing to merge.
     let out = vlia_in(
         &dir,
@@ -707,6 +737,21 @@ fn train_then_eval_the_smoke_config() {
         "{} of {} bytes",
         size(&published),
         size(&full)
+    );
+    let names = |p: &Path| -> Vec<String> {
+        let file = SafetensorsCheckpoint::open_file(p).unwrap();
+        file.names().map(str::to_string).collect()
+    };
+    assert!(names(&full).iter().any(|n| n.starts_with("ema.")));
+    assert!(
+        names(&published).iter().all(|n| n.starts_with("model.")),
+        "{:?}",
+        names(&published)
+    );
+    let beside = std::fs::read_to_string(dir.join("published.toml")).unwrap();
+    assert!(
+        beside.contains("[model]") && !beside.contains("ema_decay"),
+        "{beside}"
     );
     let out = vlia_in(&dir, &["eval", "--checkpoint", published.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out.stderr));

@@ -16,19 +16,25 @@ use vlia_sim::scene::{Scene, Split};
 use vlia_sim::sim::RobotSim;
 use vlia_sim::world::GazeWorld;
 use vlia_train::TrainedPolicy;
+use vlia_train::config::ExperimentConfig;
 
 /// Test scenes of the ID split whose first frame is compared with the scripted expert.
 const SCENES: u64 = 20;
 
-/// The published checkpoint `name`, after checking that the statistics published beside
-/// it (`<name>.norm_stats.json`, for reading) are the ones stored in it.
+/// The published checkpoint `name`, after checking that the config and statistics
+/// published beside it (`<name>.toml`, `<name>.norm_stats.json`, for reading and for
+/// `vlia eval --config`) are the ones stored in it.
 fn load(name: &str) -> TrainedPolicy {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/results/full");
     let path = dir.join(format!("{name}.safetensors"));
     let trained = TrainedPolicy::load(&path, &Device::default())
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let beside = DatasetStats::load(&dir.join(format!("{name}.norm_stats.json"))).unwrap();
-    assert_eq!(beside, trained.stats, "{name}.norm_stats.json");
+    let stats = DatasetStats::load(&dir.join(format!("{name}.norm_stats.json"))).unwrap();
+    assert_eq!(stats, trained.stats, "{name}.norm_stats.json");
+    let registry = vlia_embodiments::builtin_registry();
+    let config: ExperimentConfig =
+        vlia_core::load_config(&dir.join(format!("{name}.toml")), &registry).unwrap();
+    assert_eq!(config, trained.setup.config, "{name}.toml");
     trained
 }
 
@@ -38,6 +44,8 @@ struct FirstFrame {
     to_expert: f32,
     /// The same for holding still (the state repeated).
     still_to_expert: f32,
+    /// Whether the policy predicted a gaze.
+    predicted_gaze: bool,
     /// The predicted gaze and the instructed object's projection.
     gaze: Option<(GazePoint, GazePoint)>,
 }
@@ -77,6 +85,7 @@ fn first_frames(trained: &TrainedPolicy) -> Vec<FirstFrame> {
             FirstFrame {
                 to_expert: to_expert(&output.actions),
                 still_to_expert: to_expert(&vec![observation.state.clone(); expert.len()]),
+                predicted_gaze: output.gaze.is_some(),
                 gaze: output.gaze.zip(oracle.target),
             }
         })
@@ -159,7 +168,7 @@ fn published_pi0_like_acts_without_an_intention() {
     assert!(!trained.setup.config.model.cot);
     let frames = first_frames(&trained);
     follows_the_expert(&frames);
-    assert!(frames.iter().all(|f| f.gaze.is_none()));
+    assert!(frames.iter().all(|f| !f.predicted_gaze));
     assert!(
         runs_closed_loop(&trained)
             .iter()

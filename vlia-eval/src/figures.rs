@@ -178,6 +178,9 @@ pub struct RateBar {
     pub high: f64,
 }
 
+/// Size of [`grouped_rates`]' axis labels, pixels.
+const LABEL_FONT_PX: u32 = 13;
+
 /// Grouped bars: one group per row (variant), one bar per column (split), with
 /// interval whiskers.
 pub fn grouped_rates(
@@ -197,14 +200,14 @@ pub fn grouped_rates(
         RGBColor(140, 86, 75),
     ];
     let groups = rows.len().max(1);
-    // Each group as wide as its longest name needs at the 13 px label font (about 7 px
-    // a character), so that neighbouring names never run into each other.
+    // Each group as wide as its longest name needs (a character of the sans-serif
+    // label font is about 0.55 of its size), so that neighbouring names never meet.
     let longest = rows
         .iter()
         .map(|(n, _)| n.chars().count())
         .max()
         .unwrap_or(0) as u32;
-    let group_px = (7 * longest + 24).max(160);
+    let group_px = (LABEL_FONT_PX * 11 / 20 * longest + 24).max(160);
     let root = BitMapBackend::new(path, (group_px * groups as u32 + 200, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let mut chart = ChartBuilder::on(&root)
@@ -230,7 +233,7 @@ pub fn grouped_rates(
         .y_desc("success rate")
         .y_labels(11)
         .light_line_style(WHITE)
-        .label_style(("sans-serif", 13))
+        .label_style(("sans-serif", LABEL_FONT_PX))
         .draw()
         .map_err(|e| err(e.to_string()))?;
     let width = 0.8 / columns.len().max(1) as f64;

@@ -303,10 +303,27 @@ mod tests {
             assert_eq!(config.world.cameras.len(), if wrist { 2 } else { 0 });
             assert_eq!(config.model.views().len(), config.world.cameras.len());
         }
-        // The rows without wrist cameras are the main table's rows.
+        // The rows without wrist cameras are the main table's rows of the same names.
         let (_, main_full) = main.preset(Some("full")).unwrap();
-        let ours = |c: &AblationConfig, p| c.variant_config(&c.variants[0], p, &registry).unwrap();
-        assert_eq!(ours(&study, full), ours(&main, main_full));
+        let one_camera: Vec<_> = study
+            .variants
+            .iter()
+            .filter(|v| !v.name.contains("wrist"))
+            .collect();
+        assert_eq!(one_camera.len(), 2);
+        for variant in one_camera {
+            let same = main
+                .variants
+                .iter()
+                .find(|v| v.name == variant.name)
+                .unwrap();
+            assert_eq!(
+                study.variant_config(variant, full, &registry).unwrap(),
+                main.variant_config(same, main_full, &registry).unwrap(),
+                "{}",
+                variant.name
+            );
+        }
 
         let dir = std::env::temp_dir().join(format!("vlia-extends-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

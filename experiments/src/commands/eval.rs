@@ -29,15 +29,19 @@ pub fn run(
     device: DeviceChoice,
     outputs: EvalOutputs,
 ) -> Result<(), String> {
-    // Without a config the checkpoint's own is used.
-    let config = config_path
+    // Without a config the checkpoint's own is used (its header alone is read here, so
+    // that the checks below fail before the weights are loaded).
+    let given = config_path
         .map(|path| super::load_checked_config(registry, path))
         .transpose()?;
-    let device = device.device().map_err(|e| e.to_string())?;
-    let trained = TrainedPolicy::load_with(checkpoint, config.as_ref(), registry, &device)
-        .map_err(|e| e.to_string())?;
-    let (setup, model, stats) = (trained.setup, trained.model, trained.stats);
-    let mut config = setup.config.clone();
+    let mut config = match &given {
+        Some(config) => config.clone(),
+        None => {
+            vlia_train::checkpoint::read_meta(checkpoint)
+                .map_err(|e| e.to_string())?
+                .config
+        }
+    };
     if let Some(n) = outputs.videos {
         config.eval.videos = n;
         let mut problems = Vec::new();
@@ -62,6 +66,15 @@ pub fn run(
         Some(_) => config.eval.videos.max(1),
         None => config.eval.videos,
     };
+    let device = device.device().map_err(|e| e.to_string())?;
+    let trained =
+        TrainedPolicy::load_with(checkpoint, given.as_ref(), registry, &device).map_err(|e| {
+            match config_path {
+                Some(path) => format!("{}: {e}", path.display()),
+                None => e.to_string(),
+            }
+        })?;
+    let (setup, model, stats) = (trained.setup, trained.model, trained.stats);
     let out_dir = config.run.output_dir.join(&config.run.name).join("eval");
     std::fs::create_dir_all(&out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
     let progress = ProgressOutput::Terminal;

@@ -14,11 +14,7 @@ pub fn run(
     force: bool,
     device: DeviceChoice,
 ) -> Result<(), String> {
-    if options == ExportOptions::default() {
-        return Err(
-            "say what to export: --merge-lora (merge a LoRA checkpoint's adapters into its weights), --eval-weights (keep only the weights the policy acts with), or both".into(),
-        );
-    }
+    options.check().map_err(|e| e.to_string())?;
     if out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
         return Err(format!(
             "--out {}: name a `.safetensors` file; the exported config is written beside it with the extension `.toml`",

@@ -358,18 +358,26 @@ pub struct TablePoints<'a> {
 }
 
 /// The table from above (x to the right, y away from the camera, in centimetres) with
-/// each set of points in its colour, later sets drawn over earlier ones.
+/// each set of points in its colour, later sets drawn over earlier ones. The view spans
+/// the table's centre 60 x 32 cm, widened to every point.
 pub fn table_map(title: &str, sets: &[TablePoints], path: &Path) -> Result<()> {
     register_font();
     let err = plot_error(path);
     let root = BitMapBackend::new(path, (900, 620)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let all = || sets.iter().flat_map(|s| s.points.iter());
+    let span = |lo: f64, hi: f64, coordinate: fn(&(f64, f64)) -> f64| {
+        let (min, max) = all().map(coordinate).fold((lo, hi), |(a, b), v| {
+            (a.min(v * 100.0 - 2.0), b.max(v * 100.0 + 2.0))
+        });
+        min..max
+    };
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(55)
-        .build_cartesian_2d(-30.0..30.0, -16.0..16.0)
+        .build_cartesian_2d(span(-30.0, 30.0, |p| p.0), span(-16.0, 16.0, |p| p.1))
         .map_err(|e| err(e.to_string()))?;
     chart
         .configure_mesh()

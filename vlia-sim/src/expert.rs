@@ -155,6 +155,11 @@ impl ScriptedExpert {
     pub fn is_empty(&self) -> bool {
         self.trajectory.is_empty()
     }
+
+    /// The planned native states, one per control step, from the start state.
+    pub fn trajectory(&self) -> &[[f32; 14]] {
+        &self.trajectory
+    }
 }
 
 /// Gripper pointing down (its x axis along -z), fingers spread across `radial`.

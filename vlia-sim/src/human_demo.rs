@@ -84,6 +84,13 @@ pub struct HumanFrame {
     pub gaze: GazeLabel,
 }
 
+impl HumanFrame {
+    /// Where the hand holds an object: under the palm, ahead of the wrist (world frame).
+    pub fn grasp_point(&self) -> Point3<f64> {
+        self.hand.wrist_position + self.hand.wrist_rotation * GRASP_OFFSET
+    }
+}
+
 /// The phases of a clip, in order. Held-out gaze error is reported per phase.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum ClipPhase {
@@ -539,7 +546,7 @@ impl HumanClip {
     /// hand's grasp point (in 3-D), whatever the instruction names.
     pub fn nearest_object_pixel(&self, t: usize, camera: &PinholeIntrinsics) -> Option<GazePoint> {
         let frame = &self.frames[t.min(self.frames.len() - 1)];
-        let grip = frame.hand.wrist_position + frame.hand.wrist_rotation * GRASP_OFFSET;
+        let grip = frame.grasp_point();
         let nearest = frame
             .object_positions
             .iter()

@@ -68,6 +68,33 @@ pub fn human_clip_scene(config: &WorldConfig, audience: Audience, i: usize) -> S
     }
 }
 
+/// Human clip `i` of `audience`: the scene of [`human_clip_scene`], with the hand, timing
+/// and eyes of seed `first + i`, gaze in pixels of `camera`.
+pub fn human_clip(
+    config: &WorldConfig,
+    audience: Audience,
+    i: usize,
+    camera: &PinholeIntrinsics,
+    demo_config: &HumanDemoConfig,
+) -> Result<HumanClip> {
+    let scene = human_clip_scene(config, audience, i);
+    generate_clip_in(
+        scene,
+        human_seed(config, audience) + i as u64,
+        camera,
+        demo_config,
+    )
+}
+
+/// The human-clip settings `config` sets (the rest are the defaults).
+pub fn human_demo_config(config: &WorldConfig) -> HumanDemoConfig {
+    HumanDemoConfig {
+        first_look_s: (config.first_look_s[0], config.first_look_s[1]),
+        eye_hand_latency_s: (config.eye_hand_latency_s[0], config.eye_hand_latency_s[1]),
+        ..HumanDemoConfig::default()
+    }
+}
+
 impl GazeWorld {
     /// The closed-loop settings of `config`.
     pub fn closed_loop(config: &WorldConfig) -> ClosedLoopConfig {
@@ -94,32 +121,25 @@ impl GazeWorld {
     pub fn generate(config: &WorldConfig, mut progress: impl FnMut(usize, usize)) -> Result<Self> {
         let mut renderer = Self::renderer(config)?;
         let camera: PinholeIntrinsics = *renderer.intrinsics();
-        let demo_config = HumanDemoConfig {
-            first_look_s: (config.first_look_s[0], config.first_look_s[1]),
-            eye_hand_latency_s: (config.eye_hand_latency_s[0], config.eye_hand_latency_s[1]),
-            ..HumanDemoConfig::default()
-        };
+        let demo_config = human_demo_config(config);
         let total = config.demonstrations();
         let mut done = 0;
-        // Clip `i` of a source: the scene of `human_clip_scene`, with the hand, timing and
-        // eyes of seed `first + i`.
-        let prepare = |first: u64, i: usize, audience: Audience| -> Result<PreparedClip> {
-            let scene = human_clip_scene(config, audience, i);
-            let clip = generate_clip_in(scene, first + i as u64, &camera, &demo_config)?;
+        let prepare = |i: usize, audience: Audience| -> Result<PreparedClip> {
+            let clip = human_clip(config, audience, i, &camera, &demo_config)?;
             let unified = clip.unified()?;
             Ok(PreparedClip { clip, unified })
         };
         let mut on_task = Vec::with_capacity(config.human_on_task_clips);
         for i in 0..config.human_on_task_clips {
             let audience = Audience::HumanOnTask;
-            on_task.push(prepare(human_seed(config, audience), i, audience)?);
+            on_task.push(prepare(i, audience)?);
             done += 1;
             progress(done, total);
         }
         let mut wild = Vec::with_capacity(config.human_wild_clips);
         for i in 0..config.human_wild_clips {
             let audience = Audience::HumanWild;
-            wild.push(prepare(human_seed(config, audience), i, audience)?);
+            wild.push(prepare(i, audience)?);
             done += 1;
             progress(done, total);
         }

@@ -86,6 +86,14 @@ pub struct ModelConfig {
     pub intention_decode: IntentionDecode,
     /// How the intention tokens' embedding table starts (it is learned either way).
     pub intention_embedding: IntentionEmbedding,
+    /// Also give the action expert the intention as a point: the gaze its intention
+    /// tokens decode to, in [-1, 1] of the image, through a linear layer into its state
+    /// token (zero, flagged absent, where it sees no intention). Tokens are categories;
+    /// a coordinate lets the expert's reach vary smoothly with where the target is, past
+    /// the positions of its robot data. Needs an intention head whose tokens each set
+    /// one coordinate (`axis_bins`, `grid_bins`, `loc_tokens`).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub intention_point: bool,
     /// Sizes that replace the preset's (absent = the preset's).
     pub size: ModelSize,
     /// Gaussian label smoothing of the intention targets: sigma in pixels of the model's
@@ -197,6 +205,7 @@ impl Default for ModelConfig {
             intention_head: IntentionHeadConfig::default(),
             intention_decode: IntentionDecode::default(),
             intention_embedding: IntentionEmbedding::default(),
+            intention_point: false,
             size: ModelSize::default(),
             intention_label_sigma_px: 0.0,
             tokenizer: None,

@@ -33,6 +33,10 @@ pub struct FlowExpertConfig {
     pub action_dim: usize,
     #[config(default = 10000.0)]
     pub rope_base: f64,
+    /// Whether the state token also takes the intention as a point (x, y in [-1, 1],
+    /// present flag): `model.intention_point`.
+    #[config(default = false)]
+    pub intention_point: bool,
 }
 
 impl FlowExpertConfig {
@@ -102,6 +106,9 @@ impl FlowExpertConfig {
             time_out: linear(self.width, self.width),
             action_out: linear(self.width, self.action_dim),
             embodiment: EmbeddingConfig::new(self.num_embodiments.max(1), self.width).init(device),
+            intention_point_in: self
+                .intention_point
+                .then(|| linear(INTENTION_POINT_DIM, self.width)),
             width: self.width,
             horizon: self.horizon,
         }
@@ -122,7 +129,14 @@ pub struct ExpertContext {
     /// `[B, 1, 48]`: 1 on the embodiment's real dimensions; padded ones stay exactly 0 in
     /// every noisy action the expert sees.
     pub action_dims: Tensor<3>,
+    /// `[B, 3]`: the intention as a point (x, y in [-1, 1] of the image, then 1 where the
+    /// sample's expert sees an intention, 0 and a zero point where not), for an expert
+    /// built with `intention_point`; `None` for one without.
+    pub intention_point: Option<Tensor<2>>,
 }
+
+/// Inputs of the intention point: x, y and whether there is one.
+pub const INTENTION_POINT_DIM: usize = 3;
 
 /// One expert block; its attention keys/values are appended to the VLM's.
 #[derive(Module, Debug)]
@@ -145,6 +159,8 @@ pub struct FlowExpert {
     pub time_out: Linear,
     pub action_out: Linear,
     pub embodiment: Embedding,
+    /// The intention point into the state token (`model.intention_point`), or none.
+    pub intention_point_in: Option<Linear>,
     pub width: usize,
     pub horizon: usize,
 }
@@ -168,7 +184,15 @@ impl FlowExpert {
         let body = self
             .embodiment
             .forward(context.embodiments.clone().reshape([b, 1])); // [b, 1, w]
-        let state_token = linear(&self.state_in, state).reshape([b, 1, self.width]) + body.clone();
+        let mut state_token = linear(&self.state_in, state) + body.clone().reshape([b, self.width]);
+        if let Some(point_in) = &self.intention_point_in {
+            let point = context
+                .intention_point
+                .clone()
+                .expect("an expert built with intention_point gets the intention point");
+            state_token = state_token + linear(point_in, point);
+        }
+        let state_token = state_token.reshape([b, 1, self.width]);
         let time = time_embedding(time, self.width)
             .reshape([b, 1, self.width])
             .repeat_dim(1, h);

@@ -8,6 +8,7 @@ pub mod error;
 pub mod flow_expert;
 pub mod flow_matching;
 pub mod intention;
+pub mod intention_point;
 pub mod memory_estimate;
 pub mod model_config;
 pub mod model_inputs;

@@ -58,6 +58,7 @@ mod tests {
             expert,
             intention_tokens: 2,
             intention_classes: 32,
+            intention_points: Vec::new(),
             text_len: 12,
         }
     }

@@ -2,10 +2,11 @@
 
 use crate::config::{ModelConfig, ModelPreset, ModelSize, RobotIntention};
 use vlia_backbones::PaliGemmaConfig;
-use vlia_core::IntentionHead;
+use vlia_core::{ImageSize, IntentionHead};
 
 use crate::error::{HeadsError, Result};
 use crate::flow_expert::FlowExpertConfig;
+use crate::intention_point::point_shares;
 use crate::vlia::{VliaConfig, VliaSettings};
 
 /// Text positions of each preset (the issue's `small`: 16).
@@ -58,13 +59,22 @@ pub fn vlia_config(
         }
         vlm.vision.image_size = image_size;
     }
+    let intention_points = if config.intention_point {
+        expert.intention_point = true;
+        let image = ImageSize::new(vlm.vision.image_size as u32, vlm.vision.image_size as u32)
+            .map_err(|e| HeadsError::Invalid(e.to_string()))?;
+        point_shares(head, image)?
+    } else {
+        Vec::new()
+    };
     Ok(VliaConfig::new(
         vlm,
         expert,
         head.tokens_per_intention(),
         head.num_classes(),
         text_len(config.preset),
-    ))
+    )
+    .with_intention_points(intention_points))
 }
 
 /// Writes `[model.size]` over the preset and checks that the result fits together.

@@ -30,6 +30,7 @@ use vlia_backbones::{KvCache, PaliGemma, PaliGemmaConfig, PrefixCache};
 
 use crate::flow_expert::ExpertContext;
 use crate::flow_expert::{FlowExpert, FlowExpertConfig};
+use crate::intention_point::IntentionPoints;
 use vlia_core::{ActionExpert, Backbone};
 
 /// Sizes of a VLIA model.
@@ -43,6 +44,10 @@ pub struct VliaConfig {
     pub intention_classes: usize,
     /// Text positions T (instructions are padded to this length).
     pub text_len: usize,
+    /// With `expert.intention_point`: each intention token's share of the point, row
+    /// `step * intention_classes + class` (see [`IntentionPoints`]).
+    #[config(default = "Vec::new()")]
+    pub intention_points: Vec<[f32; 2]>,
 }
 
 impl VliaConfig {
@@ -65,6 +70,10 @@ impl VliaConfig {
                 .init(device),
             expert: self.expert.init(device),
             intention_tokens: self.intention_tokens,
+            intention_points: IntentionPoints {
+                shares: self.intention_points.clone(),
+                classes: self.intention_classes.max(1),
+            },
         })
     }
 }
@@ -247,6 +256,10 @@ pub struct Vlia {
     pub intention_classifier: Linear,
     pub expert: FlowExpert,
     pub intention_tokens: usize,
+    /// How chosen intention tokens become the expert's intention point (a fixed table,
+    /// not a weight).
+    #[module(skip)]
+    pub intention_points: IntentionPoints,
 }
 
 /// Builds `[batch, 1, queries, keys]` from a predicate `masked(b, q, k)`.
@@ -410,10 +423,12 @@ impl Vlia {
         context_valid: &[Vec<bool>],
         prefix_end: usize,
         inputs: &VliaInputs,
+        intention_point: Option<Tensor<2>>,
     ) -> ExpertContext {
         let b = context_valid.len();
         let device = inputs.states.device();
         ExpertContext {
+            intention_point,
             cache,
             mask: self.expert_mask(context_valid, &device),
             positions: positions(
@@ -448,6 +463,7 @@ impl Vlia {
             intention_classifier: self.intention_classifier.clone().fork(device),
             expert: self.expert.clone(),
             intention_tokens: self.intention_tokens,
+            intention_points: self.intention_points.clone(),
         }
     }
 
@@ -486,7 +502,7 @@ impl Vlia {
         // (grounding), and neither is the last intention token, whose keys and values only
         // the expert reads.
         let trains_actions = settings.trains_actions();
-        let (logits, _, cache) = self.intention(
+        let (logits, tokens, cache) = self.intention(
             cache,
             &valid,
             next_position,
@@ -536,6 +552,7 @@ impl Vlia {
                 next_position,
                 inputs,
                 targets,
+                &tokens,
                 settings,
                 draws,
             )
@@ -564,6 +581,7 @@ impl Vlia {
         prefix_end: usize,
         inputs: &VliaInputs,
         targets: &VliaTargets,
+        tokens: &[Vec<u32>],
         settings: &VliaSettings,
         draws: &LossDraws,
     ) -> Tensor<1> {
@@ -590,7 +608,10 @@ impl Vlia {
         let [_, h, d] = targets.actions.dims();
         let noise = Tensor::<1>::from_floats(draws.noise.as_slice(), &device).reshape([b, h, d]);
         let time = Tensor::<1>::from_floats(draws.times.as_slice(), &device);
-        let context = self.expert_context(cache, &context_valid, prefix_end, inputs);
+        let point = self
+            .intention_points
+            .tensor(tokens, &use_intention, &device);
+        let context = self.expert_context(cache, &context_valid, prefix_end, inputs, point);
         self.expert.loss(
             &context,
             inputs.states.clone(),
@@ -657,11 +678,13 @@ impl Vlia {
         } else {
             (cache, vec![Vec::new(); b], Vec::new(), valid)
         };
+        let seen = vec![cot && self.intention_tokens > 0; b];
+        let point = self.intention_points.tensor(&intention, &seen, &device);
         let _ = device.sync();
         let intention_time = started.elapsed();
 
         let started = Instant::now();
-        let context = self.expert_context(cache, &context_valid, next_position, inputs);
+        let context = self.expert_context(cache, &context_valid, next_position, inputs, point);
         let actions =
             self.expert
                 .sample(&context, inputs.states.clone(), noise, settings.euler_steps);

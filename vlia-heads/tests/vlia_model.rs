@@ -2,8 +2,8 @@
 //! uncached forward pass (with one camera, and with three of which some samples lack
 //! some, or every sample lacks one), a camera no sample has is left out with the same
 //! loss, masks cut gradients exactly where they should, a loss without
-//! action weight (grounding) skips the expert and nothing else, and the model overfits a
-//! batch.
+//! action weight (grounding) skips the expert and nothing else, the intention point
+//! (`model.intention_point`) reaches the expert, and the model overfits a batch.
 
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
@@ -225,6 +225,7 @@ fn cached_equals_uncached(cameras: usize, present: &Present) {
             positions: positions(b, total, 1 + H, &device),
             embodiments: inputs.embodiments.clone(),
             action_dims: dims.clone(),
+            intention_point: None,
         };
         let v = model
             .expert
@@ -500,6 +501,76 @@ fn a_loss_without_action_weight_skips_the_expert_only() {
     let replica = model.fork_for_loss(&grounding, &device);
     let loss = replica.loss(&inputs, &targets, &grounding, &mut StdRng::seed_from_u64(5));
     assert_eq!(loss.intent.into_scalar::<f32>(), intent_skipped);
+}
+
+/// `config()` with the intention as a point for the expert, from 16 axis bins.
+fn config_with_point() -> VliaConfig {
+    let head = vlia_heads::intention::AxisBins::new(16);
+    let image = vlia_core::ImageSize::new(32, 32).unwrap();
+    let mut config = config()
+        .with_intention_points(vlia_heads::intention_point::point_shares(&head, image).unwrap());
+    config.expert.intention_point = true;
+    config
+}
+
+#[test]
+fn the_intention_point_reaches_the_expert() {
+    let device = Device::flex().autodiff();
+    let model: Vlia = config_with_point().init(&device).unwrap();
+    let (inputs, targets) = batch(&device, 6);
+    // The same tokens, the same noise: only the point's layer differs.
+    let act = |model: &Vlia| {
+        let mut rng = StdRng::seed_from_u64(7);
+        let noise = normal_tensor(&mut rng, [3, H, 48], &device);
+        let given = IntentionChoice::Given(vec![vec![2, 13]; 3]);
+        model
+            .infer(&inputs, &settings(), true, noise, &given, &mut rng)
+            .actions
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap()
+    };
+    let mut blind = model.clone();
+    blind.expert.intention_point_in = Some(
+        burn::nn::LinearConfig::new(3, blind.expert.width)
+            .with_initializer(burn::nn::Initializer::Zeros)
+            .init(&device),
+    );
+    let (seeing, not_seeing) = (act(&model), act(&blind));
+    let moved = seeing
+        .iter()
+        .zip(&not_seeing)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(
+        moved > 1e-3,
+        "the point moved no action (at most {moved:e})"
+    );
+    // Training reaches the point's layer.
+    let loss = model.loss(
+        &inputs,
+        &targets,
+        &settings(),
+        &mut StdRng::seed_from_u64(8),
+    );
+    let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+    let layer = model.expert.intention_point_in.as_ref().unwrap();
+    let grad = grads
+        .get::<2>(layer.weight.id)
+        .expect("the intention point's layer has a gradient")
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    assert!(grad.iter().any(|&g| g != 0.0));
+    // A model without the option has no such layer.
+    assert!(
+        config()
+            .init(&device)
+            .unwrap()
+            .expert
+            .intention_point_in
+            .is_none()
+    );
 }
 
 #[test]

@@ -169,6 +169,10 @@ fn bad_configs_fail_naming_key_and_line() {
             "init_from_and_init_vlm_from.toml",
             vec![":7:1: `train.init_vlm_from`", "not both"],
         ),
+        (
+            "intention_point_without_intention.toml",
+            vec!["model.intention_point needs intention tokens"],
+        ),
     ];
     for (file, expected) in cases {
         let path = format!("experiments/configs/invalid/{file}");

@@ -21,7 +21,7 @@ use vlia_sim::expert::ScriptedExpert;
 use vlia_sim::human_demo::ClipPhase;
 use vlia_sim::scene::{Audience, Scene, Split};
 use vlia_sim::sim::SimConfig;
-use vlia_sim::world::{GazeWorld, human_clip, human_demo_config};
+use vlia_sim::world::{GazeWorld, human_clip, human_demo_config, robot_demo_scene};
 use vlia_train::config::ExperimentConfig;
 
 /// One reach: the grasp point at each step, in the table's frame, and the object's place.
@@ -111,7 +111,9 @@ fn main() -> Result<(), String> {
             .map(|seed| robot_reach(&Scene::robot(seed, split), &aloha, &sim))
             .collect()
     };
-    let demos = reaches(world.seed..world.seed + world.robot_demos as u64, Split::Id)?;
+    let demos: Vec<Reach> = (0..world.robot_demo_count())
+        .map(|i| robot_reach(&robot_demo_scene(world, i), &aloha, &sim))
+        .collect::<Result<_, _>>()?;
     let eval_seeds = |n: usize| config.eval.seed..config.eval.seed + n as u64;
     let id = reaches(eval_seeds(config.eval.trials_id), Split::Id)?;
     let ood = reaches(eval_seeds(config.eval.trials_ood), Split::OodPosition)?;
@@ -186,6 +188,7 @@ fn main() -> Result<(), String> {
                 }
                 let (mut typical, mut worst): (Vec<f64>, Vec<f64>) = trials
                     .iter()
+                    .filter(|trial| !trial.points.is_empty())
                     .map(|trial| {
                         let points_of_trial = if relative {
                             trial.relative()

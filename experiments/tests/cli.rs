@@ -171,7 +171,7 @@ fn bad_configs_fail_naming_key_and_line() {
         ),
         (
             "intention_point_without_intention.toml",
-            vec!["model.intention_point needs intention tokens"],
+            vec![":7:1: `model.intention_point`", "intention_point = false"],
         ),
     ];
     for (file, expected) in cases {

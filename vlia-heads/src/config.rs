@@ -90,8 +90,9 @@ pub struct ModelConfig {
     /// tokens decode to, in [-1, 1] of the image, through a linear layer into its state
     /// token (zero, flagged absent, where it sees no intention). Tokens are categories;
     /// a coordinate lets the expert's reach vary smoothly with where the target is, past
-    /// the positions of its robot data. Needs an intention head whose tokens each set
-    /// one coordinate (`axis_bins`, `grid_bins`, `loc_tokens`).
+    /// the positions of its robot data. Needs an intention head whose tokens decode
+    /// independently, each setting its own coordinates (`axis_bins`, `grid_bins`,
+    /// `loc_tokens`).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub intention_point: bool,
     /// Sizes that replace the preset's (absent = the preset's).
@@ -292,6 +293,9 @@ impl ModelConfig {
             IntentionHeadConfig::None => {
                 c.check(!self.cot, "cot", || {
                     "chain of thought needs intention tokens: set `cot = false` or choose an intention head other than `none`".into()
+                });
+                c.check(!self.intention_point, "intention_point", || {
+                    "the intention point is decoded from intention tokens: set `intention_point = false` or choose an intention head other than `none`".into()
                 });
             }
         }

@@ -12,6 +12,7 @@ use vlia_backbones::KvCache;
 use vlia_backbones::gemma::{GemmaAttention, GemmaConfig, GemmaMlp};
 use vlia_backbones::rms_norm::{GemmaRmsNorm, GemmaRmsNormConfig};
 
+use crate::intention_point::INTENTION_POINT_DIM;
 use crate::time_embedding::time_embedding;
 use vlia_backbones::fused::linear::linear;
 
@@ -129,14 +130,11 @@ pub struct ExpertContext {
     /// `[B, 1, 48]`: 1 on the embodiment's real dimensions; padded ones stay exactly 0 in
     /// every noisy action the expert sees.
     pub action_dims: Tensor<3>,
-    /// `[B, 3]`: the intention as a point (x, y in [-1, 1] of the image, then 1 where the
+    /// `[B, INTENTION_POINT_DIM]`: the intention as a point (x, y in [-1, 1] of the image, then 1 where the
     /// sample's expert sees an intention, 0 and a zero point where not), for an expert
     /// built with `intention_point`; `None` for one without.
     pub intention_point: Option<Tensor<2>>,
 }
-
-/// Inputs of the intention point: x, y and whether there is one.
-pub const INTENTION_POINT_DIM: usize = 3;
 
 /// One expert block; its attention keys/values are appended to the VLM's.
 #[derive(Module, Debug)]

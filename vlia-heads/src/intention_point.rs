@@ -8,28 +8,58 @@ use vlia_core::{ImageSize, IntentionHead};
 
 use crate::error::{HeadsError, Result};
 
+/// Inputs of the intention point: x, y and whether there is one.
+pub const INTENTION_POINT_DIM: usize = 3;
+
 /// The intention head's decoding as a table: the point of K tokens is the sum of each
 /// token's share, `shares[step * classes + token]` (x, y in [-1, 1] of the image). Empty
 /// for a model whose expert takes no point.
 #[derive(Clone, Debug, Default)]
 pub struct IntentionPoints {
-    pub shares: Vec<[f32; 2]>,
-    pub classes: usize,
+    shares: Vec<[f32; 2]>,
+    classes: usize,
 }
 
 impl IntentionPoints {
-    /// The point of one sample's tokens (x, y in [-1, 1]).
+    /// A table of `steps` rows of `classes` shares each (see [`point_shares`]); an empty
+    /// table is a model without the point.
+    pub fn new(
+        shares: Vec<[f32; 2]>,
+        steps: usize,
+        classes: usize,
+    ) -> std::result::Result<Self, String> {
+        if !shares.is_empty() && shares.len() != steps * classes {
+            return Err(format!(
+                "the intention point table has {} shares, not one per token of {steps} steps x {classes} classes",
+                shares.len()
+            ));
+        }
+        Ok(IntentionPoints { shares, classes })
+    }
+
+    /// Whether the expert takes no point.
+    pub fn is_empty(&self) -> bool {
+        self.shares.is_empty()
+    }
+
+    /// The point of one sample's tokens (x, y in [-1, 1]). Tokens come from the head's
+    /// own classifier, labels or encoder, so each is below `classes`.
     pub fn point(&self, tokens: &[u32]) -> [f32; 2] {
         tokens
             .iter()
             .enumerate()
             .fold([0.0, 0.0], |[x, y], (step, &t)| {
+                assert!(
+                    (t as usize) < self.classes,
+                    "intention token {t} of {} classes",
+                    self.classes
+                );
                 let [dx, dy] = self.shares[step * self.classes + t as usize];
                 [x + dx, y + dy]
             })
     }
 
-    /// `[B, 3]` rows of (x, y, 1) for the samples whose expert sees `tokens`, zeros for
+    /// `[B, INTENTION_POINT_DIM]` rows of (x, y, 1) for the samples whose expert sees `tokens`, zeros for
     /// the others; `None` for a model without a point table.
     pub fn tensor(&self, tokens: &[Vec<u32>], seen: &[bool], device: &Device) -> Option<Tensor<2>> {
         if self.shares.is_empty() {
@@ -43,7 +73,10 @@ impl IntentionPoints {
                 if seen { [x, y, 1.0] } else { [0.0; 3] }
             })
             .collect();
-        Some(Tensor::<1>::from_floats(rows.as_slice(), device).reshape([tokens.len(), 3]))
+        Some(
+            Tensor::<1>::from_floats(rows.as_slice(), device)
+                .reshape([tokens.len(), INTENTION_POINT_DIM]),
+        )
     }
 }
 
@@ -51,7 +84,8 @@ impl IntentionPoints {
 /// `decode(reference) + sum over steps of (decode(reference with that step's token) -
 /// decode(reference))` for heads whose tokens each set a coordinate, with the reference
 /// all zeros; the reference's own point is spread evenly over the steps. Checked on
-/// token rows other than the ones probed; a head that decodes otherwise is refused.
+/// every token row of a small head, on rows spread over the classes otherwise; a head
+/// that decodes otherwise is refused.
 pub fn point_shares(head: &dyn IntentionHead, image: ImageSize) -> Result<Vec<[f32; 2]>> {
     let (steps, classes) = (head.tokens_per_intention(), head.num_classes());
     if steps == 0 {
@@ -82,12 +116,31 @@ pub fn point_shares(head: &dyn IntentionHead, image: ImageSize) -> Result<Vec<[f
             ]);
         }
     }
-    let table = IntentionPoints { shares, classes };
-    // Rows where every step's token differs from the reference and from the others.
-    for offset in 1..classes.min(8) {
-        let tokens: Vec<u32> = (0..steps)
-            .map(|step| ((offset + step * 3) % classes) as u32)
-            .collect();
+    let table = IntentionPoints::new(shares, steps, classes).map_err(HeadsError::Invalid)?;
+    let rows: Vec<Vec<u32>> = match classes.checked_pow(steps as u32) {
+        Some(all) if all <= 4096 => (0..all)
+            .map(|mut i| {
+                (0..steps)
+                    .map(|_| {
+                        let t = i % classes;
+                        i /= classes;
+                        t as u32
+                    })
+                    .collect()
+            })
+            .collect(),
+        // Tokens other than the reference's, spread over the classes, and the last class
+        // at every step.
+        _ => (0..16)
+            .map(|row| {
+                (0..steps)
+                    .map(|step| (1 + (row * 37 + step * 11) % (classes - 1)) as u32)
+                    .collect()
+            })
+            .chain(std::iter::once(vec![classes as u32 - 1; steps]))
+            .collect(),
+    };
+    for tokens in rows {
         let from_table = table.point(&tokens);
         let decoded = point(&tokens)?;
         if (from_table[0] - decoded[0]).abs() > 1e-4 || (from_table[1] - decoded[1]).abs() > 1e-4 {
@@ -115,10 +168,8 @@ mod tests {
     }
 
     fn table(head: &dyn IntentionHead) -> IntentionPoints {
-        IntentionPoints {
-            shares: point_shares(head, IMAGE).unwrap(),
-            classes: head.num_classes(),
-        }
+        let shares = point_shares(head, IMAGE).unwrap();
+        IntentionPoints::new(shares, head.tokens_per_intention(), head.num_classes()).unwrap()
     }
 
     #[test]
@@ -204,6 +255,7 @@ mod tests {
             .unwrap();
         let seen = points.point(&[31, 0]);
         assert_eq!(rows, vec![seen[0], seen[1], 1.0, 0.0, 0.0, 0.0]);
+        assert!(IntentionPoints::new(vec![[0.0; 2]; 3], 2, 16).is_err());
         let none = IntentionPoints::default();
         assert!(none.tensor(&[vec![0, 0]], &[true], &device).is_none());
     }

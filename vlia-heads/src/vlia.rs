@@ -51,8 +51,34 @@ pub struct VliaConfig {
 }
 
 impl VliaConfig {
+    /// The intention point table, checked against the expert that reads it.
+    fn points(&self) -> Result<IntentionPoints, String> {
+        if self.expert.intention_point == self.intention_points.is_empty() {
+            return Err(format!(
+                "the expert {} an intention point and the model has {} table for it: set both or neither",
+                if self.expert.intention_point {
+                    "takes"
+                } else {
+                    "takes no"
+                },
+                if self.intention_points.is_empty() {
+                    "no"
+                } else {
+                    "a"
+                },
+            ));
+        }
+        IntentionPoints::new(
+            self.intention_points.clone(),
+            self.intention_tokens,
+            self.intention_classes.max(1),
+        )
+    }
+
     pub fn init(&self, device: &Device) -> Result<Vlia, String> {
         self.expert.check_compatible(&self.vlm.decoder)?;
+        // Checked before any weight is drawn.
+        self.points()?;
         let width = self.vlm.decoder.width;
         // Intention tokens enter the decoder at the scale of text tokens (see
         // `embedding_initializer`).
@@ -70,10 +96,7 @@ impl VliaConfig {
                 .init(device),
             expert: self.expert.init(device),
             intention_tokens: self.intention_tokens,
-            intention_points: IntentionPoints {
-                shares: self.intention_points.clone(),
-                classes: self.intention_classes.max(1),
-            },
+            intention_points: self.points()?,
         })
     }
 }

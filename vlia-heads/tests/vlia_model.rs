@@ -503,12 +503,16 @@ fn a_loss_without_action_weight_skips_the_expert_only() {
     assert_eq!(loss.intent.into_scalar::<f32>(), intent_skipped);
 }
 
-/// `config()` with the intention as a point for the expert, from 16 axis bins.
-fn config_with_point() -> VliaConfig {
+/// The shares of the intention point from 16 axis bins on 32x32 images.
+fn point_shares() -> Vec<[f32; 2]> {
     let head = vlia_heads::intention::AxisBins::new(16);
     let image = vlia_core::ImageSize::new(32, 32).unwrap();
-    let mut config = config()
-        .with_intention_points(vlia_heads::intention_point::point_shares(&head, image).unwrap());
+    vlia_heads::intention_point::point_shares(&head, image).unwrap()
+}
+
+/// `config()` with the intention as a point for the expert.
+fn config_with_point() -> VliaConfig {
+    let mut config = config().with_intention_points(point_shares());
     config.expert.intention_point = true;
     config
 }
@@ -518,7 +522,8 @@ fn the_intention_point_reaches_the_expert() {
     let device = Device::flex().autodiff();
     let model: Vlia = config_with_point().init(&device).unwrap();
     let (inputs, targets) = batch(&device, 6);
-    // The same tokens, the same noise: only the point's layer differs.
+    // The same weights, tokens and noise; only the points differ (every share moved, so
+    // the same tokens decode elsewhere), so only the point's x and y can move actions.
     let act = |model: &Vlia| {
         let mut rng = StdRng::seed_from_u64(7);
         let noise = normal_tensor(&mut rng, [3, H, 48], &device);
@@ -530,23 +535,24 @@ fn the_intention_point_reaches_the_expert() {
             .try_to_vec::<f32>()
             .unwrap()
     };
-    let mut blind = model.clone();
-    blind.expert.intention_point_in = Some(
-        burn::nn::LinearConfig::new(3, blind.expert.width)
-            .with_initializer(burn::nn::Initializer::Zeros)
-            .init(&device),
-    );
-    let (seeing, not_seeing) = (act(&model), act(&blind));
-    let moved = seeing
+    let mut moved_points = model.clone();
+    let shifted = point_shares()
         .iter()
-        .zip(&not_seeing)
+        .map(|[x, y]| [x + 0.25, y - 0.25])
+        .collect();
+    moved_points.intention_points =
+        vlia_heads::intention_point::IntentionPoints::new(shifted, K, 16).unwrap();
+    let (here, there) = (act(&model), act(&moved_points));
+    let moved = here
+        .iter()
+        .zip(&there)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0f32, f32::max);
     assert!(
         moved > 1e-3,
         "the point moved no action (at most {moved:e})"
     );
-    // Training reaches the point's layer.
+    // Training reaches the point's x and y weights, not only the presence flag's.
     let loss = model.loss(
         &inputs,
         &targets,
@@ -561,8 +567,17 @@ fn the_intention_point_reaches_the_expert() {
         .into_data()
         .try_to_vec::<f32>()
         .unwrap();
-    assert!(grad.iter().any(|&g| g != 0.0));
-    // A model without the option has no such layer.
+    let width = model.expert.width;
+    for (input, name) in [(0, "x"), (1, "y")] {
+        assert!(
+            grad[input * width..(input + 1) * width]
+                .iter()
+                .any(|&g| g != 0.0),
+            "no gradient reaches the point's {name}"
+        );
+    }
+    // A model without the option has no such layer; a table without the layer, or the
+    // layer without a table, is refused.
     assert!(
         config()
             .init(&device)
@@ -570,6 +585,21 @@ fn the_intention_point_reaches_the_expert() {
             .expert
             .intention_point_in
             .is_none()
+    );
+    let mut no_table = config();
+    no_table.expert.intention_point = true;
+    assert!(
+        no_table
+            .init(&device)
+            .unwrap_err()
+            .contains("set both or neither")
+    );
+    let no_layer = config().with_intention_points(point_shares());
+    assert!(
+        no_layer
+            .init(&device)
+            .unwrap_err()
+            .contains("set both or neither")
     );
 }
 

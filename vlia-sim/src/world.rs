@@ -69,7 +69,7 @@ pub fn human_clip_scene(config: &WorldConfig, audience: Audience, i: usize) -> S
 }
 
 /// Human clip `i` of `audience`: the scene of [`human_clip_scene`], with the hand, timing
-/// and eyes of seed `first + i`, gaze in pixels of `camera`.
+/// and eyes of the `i`-th seed of the audience's range, gaze in pixels of `camera`.
 pub fn human_clip(
     config: &WorldConfig,
     audience: Audience,
@@ -84,6 +84,17 @@ pub fn human_clip(
         camera,
         demo_config,
     )
+}
+
+/// The scene of robot demonstration `i`: the in-distribution ones first, then
+/// `robot_demos_ood_position` on OOD-position scenes.
+pub fn robot_demo_scene(config: &WorldConfig, i: usize) -> Scene {
+    let split = if i < config.robot_demos {
+        Split::Id
+    } else {
+        Split::OodPosition
+    };
+    Scene::robot(config.seed + i as u64, split)
 }
 
 /// The human-clip settings `config` sets (the rest are the defaults).
@@ -146,15 +157,10 @@ impl GazeWorld {
         let closed_loop = Self::closed_loop(config);
         let mut robot = Vec::with_capacity(config.robot_demo_count());
         for i in 0..config.robot_demo_count() {
-            let seed = config.seed + i as u64;
-            let split = if i < config.robot_demos {
-                Split::Id
-            } else {
-                Split::OodPosition
-            };
             let demo =
-                record_expert_episode(Scene::robot(seed, split), &closed_loop, &mut renderer)?;
+                record_expert_episode(robot_demo_scene(config, i), &closed_loop, &mut renderer)?;
             if !demo.success {
+                let (seed, split) = (config.seed + i as u64, demo.scene.split);
                 return Err(CoreError::invalid(format!(
                     "the scripted expert failed robot demo {i} (seed {seed}, {}): {} steps were not enough",
                     split.name(),

@@ -15,8 +15,8 @@
 //! `model.action_out_proj` (pi0 pads states and actions to 32 dimensions in its
 //! robot's order, VLIA to its unified 48-D layout, so the rows mean other things), and
 //! the expert's `lm_head` (pi0 never uses it). The state, action and embodiment
-//! embeddings and the whole intention head (start embedding, token embedding,
-//! classifier) start fresh.
+//! embeddings, the intention point's input (`model.intention_point`) and the whole
+//! intention head (start embedding, token embedding, classifier) start fresh.
 
 use std::path::Path;
 

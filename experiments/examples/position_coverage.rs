@@ -6,14 +6,15 @@
 //!
 //! `cargo run --release -p experiments --example position_coverage -- CONFIG [OUT.png]`
 
+mod coverage;
+
+use coverage::{config_and_figure, summary};
 use std::path::Path;
 
 use plotters::style::RGBColor;
-use vlia_core::load_config;
 use vlia_eval::figures::{TablePoints, table_map};
 use vlia_sim::scene::{Audience, Scene, Split};
 use vlia_sim::world::human_clip_scene;
-use vlia_train::config::ExperimentConfig;
 
 /// (x, y) of a scene's instructed object, in metres on the table.
 fn target(scene: &Scene) -> (f64, f64) {
@@ -29,26 +30,10 @@ fn nearest_cm(p: (f64, f64), points: &[(f64, f64)]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// (min, median, max) of `values`.
-fn summary(values: &mut [f64]) -> (f64, f64, f64) {
-    values.sort_by(f64::total_cmp);
-    (
-        values[0],
-        values[values.len() / 2],
-        values[values.len() - 1],
-    )
-}
-
 fn main() -> Result<(), String> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let (config_path, out) = match args.as_slice() {
-        [config] => (config.as_str(), "position_coverage.png"),
-        [config, out] => (config.as_str(), out.as_str()),
-        _ => return Err("usage: position_coverage CONFIG [OUT.png]".into()),
-    };
-    let registry = vlia_embodiments::builtin_registry();
-    let config: ExperimentConfig =
-        load_config(config_path.as_ref(), &registry).map_err(|e| e.to_string())?;
+    let (config, config_path, out) =
+        config_and_figure("position_coverage", "position_coverage.png")?;
+    let out = out.as_str();
     let world = &config.world;
     let robot: Vec<_> = (0..world.robot_demos as u64)
         .map(|i| target(&Scene::robot(world.seed + i, Split::Id)))

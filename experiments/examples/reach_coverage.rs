@@ -9,12 +9,14 @@
 //! `cargo run --release -p experiments --example reach_coverage -- CONFIG [OUT.png]`
 //! (the figure: every reach's grasp points from above).
 
+mod coverage;
+
+use coverage::{config_and_figure, summary};
 use std::path::Path;
 
 use nalgebra::Point3;
 use plotters::style::RGBColor;
 
-use vlia_core::load_config;
 use vlia_embodiments::aloha::Aloha;
 use vlia_eval::figures::{TablePoints, table_map};
 use vlia_sim::expert::ScriptedExpert;
@@ -22,7 +24,6 @@ use vlia_sim::human_demo::ClipPhase;
 use vlia_sim::scene::{Audience, Scene, Split};
 use vlia_sim::sim::SimConfig;
 use vlia_sim::world::{GazeWorld, human_clip, human_demo_config, robot_demo_scene};
-use vlia_train::config::ExperimentConfig;
 
 /// One reach: the grasp point at each step, in the table's frame, and the object's place.
 struct Reach {
@@ -83,26 +84,9 @@ fn nearest_cm(p: &Point3<f64>, points: &[Point3<f64>]) -> f64 {
         * 100.0
 }
 
-/// (min, median, max) of `values`.
-fn summary(values: &mut [f64]) -> (f64, f64, f64) {
-    values.sort_by(f64::total_cmp);
-    (
-        values[0],
-        values[values.len() / 2],
-        values[values.len() - 1],
-    )
-}
-
 fn main() -> Result<(), String> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let (config_path, out) = match args.as_slice() {
-        [config] => (config.as_str(), "reach_coverage.png"),
-        [config, out] => (config.as_str(), out.as_str()),
-        _ => return Err("usage: reach_coverage CONFIG [OUT.png]".into()),
-    };
-    let registry = vlia_embodiments::builtin_registry();
-    let config: ExperimentConfig =
-        load_config(config_path.as_ref(), &registry).map_err(|e| e.to_string())?;
+    let (config, config_path, out) = config_and_figure("reach_coverage", "reach_coverage.png")?;
+    let out = out.as_str();
     let world = &config.world;
     let aloha = Aloha::new(vlia_core::LayoutKind::ZeroPad);
     let sim = GazeWorld::closed_loop(world).sim;

@@ -100,13 +100,16 @@ pub struct TrainOutcome {
 
 /// The config a checkpoint must match to be resumed or reused: everything except
 /// `[eval]`, which changes nothing about training, `[train.distributed]`, which changes
-/// how steps are computed but not what they compute, and where the run is kept
+/// how steps are computed but not what they compute, `train.keep_every`, which only
+/// decides which checkpoints stay on disk, and where the run is kept
 /// (`run.name`, `run.output_dir`), so that a run folder moved or renamed as a whole
 /// still resumes.
 pub fn training_part(config: &ExperimentConfig) -> ExperimentConfig {
     let mut c = config.clone();
     c.eval = Default::default();
     c.train.distributed = Default::default();
+    // Which checkpoints stay on disk changes no weight.
+    c.train.keep_every = None;
     c.run.name.clear();
     c.run.output_dir = Default::default();
     c

@@ -68,6 +68,8 @@ fn without_inference_settings(mut c: ExperimentConfig) -> ExperimentConfig {
     c.model.euler_steps = defaults.euler_steps;
     c.model.intention_decode = defaults.intention_decode;
     c.eval = Default::default();
+    // Which checkpoints stay on disk (learning curves) either.
+    c.train.keep_every = None;
     c.run.name.clear();
     c
 }
@@ -162,6 +164,7 @@ pub fn plan(root: &Path, variants: &[(String, ExperimentConfig, bool)]) -> Resul
 mod tests {
     use super::*;
     use crate::ablation::config::AblationConfig;
+    use vlia_train::trainer::training_differences;
 
     /// The plan of the shipped ablation's variants under `preset`.
     fn shipped_plan(
@@ -254,5 +257,33 @@ mod tests {
             (robot.data.human_fraction, robot.train.init_from.clone()),
             (0.0, None)
         );
+    }
+
+    #[test]
+    fn kept_checkpoints_do_not_split_a_phase() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/ablation.toml");
+        let config = AblationConfig::load(&path).unwrap();
+        let registry = vlia_embodiments::builtin_registry();
+        let (_, preset) = config.preset(Some("full")).unwrap();
+        let ours = config
+            .variant_config(&config.variants[0], preset, &registry)
+            .unwrap();
+        let mut kept = ours.clone();
+        kept.train.keep_every = Some(4 * kept.train.checkpoint_every);
+        let plan = plan(
+            Path::new("/out"),
+            &[
+                ("a".into(), ours.clone(), true),
+                ("b".into(), kept.clone(), true),
+            ],
+        )
+        .unwrap();
+        assert_eq!(plan.pretrains.len(), 1);
+        assert_eq!(plan.variants[0].pretrain, plan.variants[1].pretrain);
+        // A finished run is reused, and a cut one resumed, whatever it kept.
+        assert!(training_differences(&ours, &kept).is_empty());
+        let mut longer = kept.clone();
+        longer.train.steps += 1;
+        assert_eq!(training_differences(&ours, &longer).len(), 1);
     }
 }

@@ -96,6 +96,31 @@ fn the_shipped_ablation_runs_in_miniature() {
             "{}",
             row.name
         );
+        // Each split scores its own episodes; together they are the pooled transfer.
+        let per_split: Vec<usize> = row
+            .report
+            .closed_loop
+            .iter()
+            .filter_map(|s| s.transfer.as_ref().map(|t| t.episodes))
+            .collect();
+        match &row.report.intention_transfer {
+            Some(pooled) => {
+                assert_eq!(per_split, [2, 1, 1, 1], "{}", row.name);
+                assert_eq!(pooled.episodes, 5, "{}", row.name);
+                let mean = |t: &vlia_eval::closed_loop::TransferSummary| {
+                    t.mean_error_percent * t.episodes as f64
+                };
+                let summed: f64 = row
+                    .report
+                    .closed_loop
+                    .iter()
+                    .filter_map(|s| s.transfer.as_ref())
+                    .map(mean)
+                    .sum();
+                assert!((summed - mean(pooled)).abs() < 1e-6, "{}", row.name);
+            }
+            None => assert!(per_split.is_empty(), "{}", row.name),
+        }
         assert_eq!(
             row.report.counterfactual.is_some(),
             predicts_intention,
@@ -197,6 +222,7 @@ fn the_shipped_ablation_runs_in_miniature() {
             "{line}"
         );
     }
+    assert!(table.contains("Intention transfer by split"), "{table}");
     assert!(outcome.root.join("figures/success_rates.png").exists());
     // The shipped file asks for one rollout video per split and a counterfactual pair;
     // results.md links each, relative to its own folder.

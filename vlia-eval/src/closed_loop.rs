@@ -40,6 +40,10 @@ pub struct SplitSummary {
     pub mean_steps: f64,
     /// How failed episodes ended, with counts.
     pub failures: Vec<(String, usize)>,
+    /// Intention transfer on this split's episodes (`None` where no gaze was predicted):
+    /// whether the intention holds where the split moves the scene.
+    #[serde(default)]
+    pub transfer: Option<TransferSummary>,
 }
 
 /// Predicted gaze on robot observations against the instructed object.
@@ -138,8 +142,9 @@ pub fn run_traced(
     )?)
 }
 
-/// Success rates, episode lengths and failure reasons per split.
-pub fn summarise(results: &[SplitResult]) -> Vec<SplitSummary> {
+/// Success rates, episode lengths and failure reasons per split, with each split's
+/// intention transfer when `transfer_size` (the image's) is given.
+pub fn summarise(results: &[SplitResult], transfer_size: Option<ImageSize>) -> Vec<SplitSummary> {
     results
         .iter()
         .map(|r| {
@@ -164,6 +169,7 @@ pub fn summarise(results: &[SplitResult]) -> Vec<SplitSummary> {
                 mean_steps: r.episodes.iter().map(|e| e.steps as f64).sum::<f64>()
                     / r.trials().max(1) as f64,
                 failures,
+                transfer: transfer_size.and_then(|size| transfer(std::slice::from_ref(r), size)),
             }
         })
         .collect()

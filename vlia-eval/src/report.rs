@@ -179,7 +179,7 @@ pub fn evaluate_with_rollouts(
         cot: options.cot,
         oracle_intention: setup.config.eval.oracle_intention,
         offline: offline_metrics,
-        closed_loop: closed_loop::summarise(&results),
+        closed_loop: closed_loop::summarise(&results, predicts.then_some(size)),
         intention_transfer: transfer,
         counterfactual,
         robot_skipped,
@@ -232,7 +232,7 @@ impl EvalReport {
             return s;
         }
         s.push_str(&format!(
-            "Closed loop (CoT {}{}):\n\n| split | success (95% interval) | grasped the instructed object | median closest approach, cm (grasp < 3) | mean steps |\n|---|---|---|---|---|\n",
+            "Closed loop (CoT {}{}):\n\n| split | success (95% interval) | grasped the instructed object | median closest approach, cm (grasp < 3) | mean steps | intention transfer, median % |\n|---|---|---|---|---|---|\n",
             if self.cot { "on" } else { "off" },
             if self.oracle_intention {
                 ", oracle intention"
@@ -241,8 +241,11 @@ impl EvalReport {
             }
         ));
         for split in &self.closed_loop {
+            let transfer = split.transfer.as_ref().map_or("n/a".to_string(), |t| {
+                format!("{:.1}%", t.median_error_percent)
+            });
             s.push_str(&format!(
-                "| {} | {} | {} | {:.1} | {:.0} |\n",
+                "| {} | {} | {} | {:.1} | {:.0} | {transfer} |\n",
                 split.split,
                 split.success.cell(),
                 split.grasp.cell(),

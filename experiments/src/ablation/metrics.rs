@@ -216,6 +216,34 @@ pub const METRICS: &[Metric] = &[
         "cm",
         Better::Lower
     ),
+    per_split!(
+        "transfer_median_pct_id",
+        transfer_by_split,
+        "intention transfer median (ID episodes)",
+        "% of the diagonal",
+        Better::Lower
+    ),
+    per_split!(
+        "transfer_median_pct_ood_position",
+        transfer_by_split,
+        "intention transfer median (OOD-position episodes)",
+        "% of the diagonal",
+        Better::Lower
+    ),
+    per_split!(
+        "transfer_median_pct_ood_object",
+        transfer_by_split,
+        "intention transfer median (OOD-object episodes)",
+        "% of the diagonal",
+        Better::Lower
+    ),
+    per_split!(
+        "transfer_median_pct_ood_scene",
+        transfer_by_split,
+        "intention transfer median (OOD-scene episodes)",
+        "% of the diagonal",
+        Better::Lower
+    ),
 ];
 
 /// The metric with `key`, or an error listing the known keys.
@@ -257,6 +285,7 @@ mod tests {
             success: per_split("success"),
             grasp: per_split("grasp"),
             closest_approach_cm: per_split("closest_approach_cm"),
+            transfer_by_split: per_split("transfer_median_pct"),
         };
         let json = serde_json::to_value(&summary).unwrap();
         let written: Vec<&str> = json

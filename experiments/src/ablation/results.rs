@@ -156,6 +156,7 @@ fn markdown(results: &AblationResults, config: &AblationConfig, root: &Path) -> 
             cells.join(" | ")
         ));
     }
+    transfer_by_split(&mut s, results);
     s.push_str("\nOffline, on held-out on-task human clips: gaze error in % of the image diagonal on the labelled *intention* frames (eyes on the named object, hand not yet moving) and on all labelled frames, next to two guesses that never read the instruction (the image centre; the object nearest to the hand). The model column uses the variant's `model.intention_decode` (argmax / expected value in brackets). *Named object chosen*: the share of intention frames whose predicted point is nearer to the named object than to any other object or the plate, next to a random pick among the scene's objects.\n\n| variant | gaze, intention frames | centre guess | nearest object | named object chosen (chance) | gaze, all frames | centre guess | fingertip | wrist | wrist rotation |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for v in &results.variants {
         let o = &v.report.offline;
@@ -316,4 +317,43 @@ pub fn write(
         &figures.join("success_rates.png"),
     )?;
     Ok((md_path, json_path))
+}
+
+/// The intention transfer of each split's episodes, for the variants that predict a gaze:
+/// whether the intention holds where a split moves the scene (a new position, object or
+/// background).
+fn transfer_by_split(s: &mut String, results: &AblationResults) {
+    let predicting: Vec<_> = results
+        .variants
+        .iter()
+        .filter(|v| v.report.closed_loop.iter().any(|c| c.transfer.is_some()))
+        .collect();
+    let Some(first) = predicting.first() else {
+        return;
+    };
+    let splits: Vec<&str> = first
+        .report
+        .closed_loop
+        .iter()
+        .map(|c| c.split.as_str())
+        .collect();
+    s.push_str("\nIntention transfer by split: the median error of the gaze predicted on each episode's first robot frame (% of the diagonal; the share within 10% in brackets).\n\n| variant |");
+    for split in &splits {
+        s.push_str(&format!(" {split} |"));
+    }
+    s.push_str(&format!("\n|---|{}\n", "---|".repeat(splits.len())));
+    for v in predicting {
+        s.push_str(&format!("| {} |", v.name));
+        for c in &v.report.closed_loop {
+            let cell = c.transfer.as_ref().map_or("n/a".to_string(), |t| {
+                format!(
+                    "{:.1}% ({:.0}%)",
+                    t.median_error_percent,
+                    100.0 * t.within_10_percent
+                )
+            });
+            s.push_str(&format!(" {cell} |"));
+        }
+        s.push('\n');
+    }
 }

@@ -65,6 +65,9 @@ pub struct VariantSummary {
     /// `closest_approach_cm_id`, ...: the median closest approach to the instructed object.
     #[serde(flatten)]
     pub closest_approach_cm: std::collections::BTreeMap<String, Option<f64>>,
+    /// `transfer_median_pct_id`, ...: the intention transfer on each split's episodes.
+    #[serde(flatten)]
+    pub transfer_by_split: std::collections::BTreeMap<String, Option<f64>>,
 }
 
 impl VariantSummary {
@@ -78,13 +81,13 @@ impl VariantSummary {
                 IntentionDecode::Expected => g.expected_pct,
             })
         };
-        let per_split = |prefix: &str, value: fn(&SplitSummary) -> f64| {
+        let per_split = |prefix: &str, value: fn(&SplitSummary) -> Option<f64>| {
             report
                 .closed_loop
                 .iter()
                 .map(|s| {
                     let key = format!("{prefix}_{}", split_key(&s.split));
-                    (key, Some(value(s)).filter(|v| v.is_finite()))
+                    (key, value(s).filter(|v| v.is_finite()))
                 })
                 .collect()
         };
@@ -104,9 +107,14 @@ impl VariantSummary {
                 .intention_transfer
                 .as_ref()
                 .map(|t| t.median_error_percent),
-            success: per_split("success", |s| s.success.rate),
-            grasp: per_split("grasp", |s| s.grasp.rate),
-            closest_approach_cm: per_split("closest_approach_cm", |s| s.median_closest_approach_cm),
+            success: per_split("success", |s| Some(s.success.rate)),
+            grasp: per_split("grasp", |s| Some(s.grasp.rate)),
+            closest_approach_cm: per_split("closest_approach_cm", |s| {
+                Some(s.median_closest_approach_cm)
+            }),
+            transfer_by_split: per_split("transfer_median_pct", |s| {
+                s.transfer.as_ref().map(|t| t.median_error_percent)
+            }),
         }
     }
 }

@@ -108,14 +108,26 @@ fn walk(
             .replace('|', "\\|");
         let default = match default {
             Some(d) => format!("`{}`", toml_text(d)),
-            // Optional keys whose default is "absent" are not serialised, so have no default.
-            None if !required.contains(&key.as_str()) => "`absent`".to_string(),
-            None => "required".to_string(),
+            None if required.contains(&key.as_str()) => "required".to_string(),
+            // Optional keys are not serialised when unset, so have no default; a flag or
+            // count left out while off (so that adding it renamed no run folder) has that
+            // off value.
+            None => format!("`{}`", left_out_when_off(target).unwrap_or("absent")),
         };
         sections[index].1.push(format!(
             "| `{path}` | {} | {default} | {description} |",
             type_text(field, defs)
         ));
+    }
+}
+
+/// The off value of a key that cannot be absent (a plain boolean or integer, no null in
+/// its type) yet is not serialised by default: `false` or `0`.
+fn left_out_when_off(schema: &Value) -> Option<&'static str> {
+    match schema.get("type").and_then(Value::as_str)? {
+        "boolean" => Some("false"),
+        "integer" => Some("0"),
+        _ => None,
     }
 }
 
@@ -229,6 +241,11 @@ mod tests {
             "| `model.horizon` | integer | `16` |",
             "| `run.name` | string | required |",
             "| `train.learning_rate` | number | `0.0001` |",
+            // Left out of serialised configs while off, yet never absent.
+            "| `model.intention_point` | boolean | `false` |",
+            "| `world.robot_demos_ood_position` | integer | `0` |",
+            // Optional: absent is its own setting.
+            "| `train.keep_every` | integer | `absent` |",
         ] {
             assert!(text.contains(needle), "`{needle}` missing from:\n{text}");
         }

@@ -371,6 +371,80 @@ mod tests {
         assert_eq!(seeds, [1, 2, 1, 2]);
     }
 
+    /// Every shipped study loads, and each of its presets plans: a key renamed in the
+    /// config types cannot leave a study that only fails when someone runs it.
+    #[test]
+    fn every_shipped_study_plans() {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let registry = vlia_embodiments::builtin_registry();
+        let mut studies = 0;
+        for entry in std::fs::read_dir(&configs).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if !(name.starts_with("ablation") && name.ends_with(".toml")) {
+                continue;
+            }
+            let study = AblationConfig::load(&path).unwrap();
+            for preset in study.presets.keys() {
+                let (_, table) = study.preset(Some(preset)).unwrap();
+                let variants: Vec<_> = study
+                    .variants
+                    .iter()
+                    .map(|v| {
+                        let config = study.variant_config(v, table, &registry);
+                        let config = config.unwrap_or_else(|e| panic!("{name} {preset}: {e}"));
+                        (v.name.clone(), config, v.pretrain)
+                    })
+                    .collect();
+                crate::ablation::plan::plan(Path::new("/out"), &variants)
+                    .unwrap_or_else(|e| panic!("{name} {preset}: {e}"));
+            }
+            studies += 1;
+        }
+        assert!(
+            studies >= 7,
+            "{studies} studies found in {}",
+            configs.display()
+        );
+    }
+
+    /// The post-training study's rows are the main table's `ours` and `pi0-like` at the
+    /// full preset, post-trained twice as long (and `ours` with seeds 1 and 2).
+    #[test]
+    fn the_post_training_study_changes_only_its_length_and_seed() {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let main = AblationConfig::load(&configs.join("ablation.toml")).unwrap();
+        let study = AblationConfig::load(&configs.join("ablation_post_training.toml")).unwrap();
+        let registry = vlia_embodiments::builtin_registry();
+        let (_, full) = study.preset(None).unwrap();
+        let (_, main_full) = main.preset(Some("full")).unwrap();
+        assert_eq!(full, main_full, "the study runs the full preset");
+        let mut seeds = Vec::new();
+        for variant in &study.variants {
+            let mut config = study.variant_config(variant, full, &registry).unwrap();
+            let row = if variant.name.starts_with("ours") {
+                "ours"
+            } else {
+                "pi0-like (no intention)"
+            };
+            let same = main.variants.iter().find(|v| v.name == row).unwrap();
+            let main_row = main.variant_config(same, main_full, &registry).unwrap();
+            assert_eq!(
+                config.train.steps,
+                2 * main_row.train.steps,
+                "{}",
+                variant.name
+            );
+            seeds.push(config.run.seed);
+            config.run.seed = main_row.run.seed;
+            config.run.name = main_row.run.name.clone();
+            config.train.steps = main_row.train.steps;
+            config.train.keep_every = main_row.train.keep_every;
+            assert_eq!(config, main_row, "{}", variant.name);
+        }
+        assert_eq!(seeds, [0, 0, 1, 2]);
+    }
+
     #[test]
     fn slugs_are_folder_safe() {
         assert_eq!(

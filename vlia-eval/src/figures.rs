@@ -303,12 +303,26 @@ pub fn learning_curves(panels: &[CurvePanel], path: &Path) -> Result<()> {
             .filter(|v| v.is_finite())
             .fold(0.0, f64::max);
         let hi = if hi > 0.0 { hi * 1.1 } else { 1.0 };
+        let lines: Vec<Vec<(f64, f64)>> = panel
+            .lines
+            .iter()
+            .map(|l| {
+                l.points
+                    .iter()
+                    .filter(|p| p.1.is_finite())
+                    .map(|&(x, y)| (x as f64 / last as f64, y / hi))
+                    .collect()
+            })
+            .collect();
+        let (corner, headroom) = legend_place(&lines, panel.lines.len());
+        // Room on the right for the last step's tick label.
         let mut chart = ChartBuilder::on(&area)
             .caption(&panel.title, ("sans-serif", 18))
             .margin(10)
+            .margin_right(30)
             .x_label_area_size(35)
             .y_label_area_size(60)
-            .build_cartesian_2d(0..last, 0.0..hi)
+            .build_cartesian_2d(0..last, 0.0..hi * headroom)
             .map_err(|e| err(e.to_string()))?;
         chart
             .configure_mesh()
@@ -341,10 +355,59 @@ pub fn learning_curves(panels: &[CurvePanel], path: &Path) -> Result<()> {
                 )
                 .map_err(|e| err(e.to_string()))?;
         }
-        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(&err)?;
+        draw_legend(&mut chart, corner, 13).map_err(&err)?;
     }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+/// Where a learning-curve panel's legend of `rows` lines covers no line: the first empty
+/// corner, else the upper right with the y axis raised by the returned factor so that
+/// the lines stay below the box. `lines` are in the plot's unit square (x and y in 0..1).
+fn legend_place(lines: &[Vec<(f64, f64)>], rows: usize) -> (SeriesLabelPosition, f64) {
+    // The box's size as a share of a 900 x 330 panel's plot area (about 245 px high):
+    // about 22 px a row with its border and offset, and at most ~45% of the width for
+    // the labels used here.
+    let height = (22.0 * rows as f64 + 20.0) / 245.0;
+    let (left, right) = (0.0..0.5, 0.5..1.0);
+    let (bottom, top) = (0.0..height, 1.0 - height..1.0);
+    let corners = [
+        (SeriesLabelPosition::UpperRight, &right, &top),
+        (SeriesLabelPosition::LowerRight, &right, &bottom),
+        (SeriesLabelPosition::UpperLeft, &left, &top),
+        (SeriesLabelPosition::LowerLeft, &left, &bottom),
+    ];
+    // Each line sampled along its segments, so that a line crossing a box counts.
+    let samples: Vec<(f64, f64)> = lines
+        .iter()
+        .flat_map(|l| {
+            let single = l.first().map(|&p| vec![p]).unwrap_or_default();
+            let along = l.windows(2).flat_map(|w| {
+                (0..=20).map(move |k| {
+                    let t = k as f64 / 20.0;
+                    (
+                        w[0].0 + t * (w[1].0 - w[0].0),
+                        w[0].1 + t * (w[1].1 - w[0].1),
+                    )
+                })
+            });
+            single.into_iter().chain(along)
+        })
+        .collect();
+    for (corner, xs, ys) in corners {
+        if !samples
+            .iter()
+            .any(|(x, y)| xs.contains(x) && ys.contains(y))
+        {
+            return (corner, 1.0);
+        }
+    }
+    // Lines reach every corner: raise the axis so that the highest stays below the box.
+    let highest = samples.iter().map(|p| p.1).fold(0.0, f64::max);
+    (
+        SeriesLabelPosition::UpperRight,
+        (highest / (1.0 - height)).max(1.0),
+    )
 }
 
 /// One set of points on a [`table_map`]: positions (metres on the table) drawn as dots,
@@ -411,4 +474,34 @@ pub fn table_map(title: &str, sets: &[TablePoints], path: &Path) -> Result<()> {
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13).map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn covers(position: &SeriesLabelPosition, expected: &SeriesLabelPosition) -> bool {
+        std::mem::discriminant(position) == std::mem::discriminant(expected)
+    }
+
+    #[test]
+    fn the_legend_goes_where_no_line_runs() {
+        // A rising curve ends in the upper right: the lower right is free.
+        let rising = vec![vec![(0.25, 0.4), (0.5, 0.8), (1.0, 0.95)]];
+        let (corner, headroom) = legend_place(&rising, 2);
+        assert!(covers(&corner, &SeriesLabelPosition::LowerRight));
+        assert_eq!(headroom, 1.0);
+        // A falling one leaves the upper right free.
+        let falling = vec![vec![(0.0, 0.9), (0.5, 0.3), (1.0, 0.1)]];
+        assert!(covers(
+            &legend_place(&falling, 2).0,
+            &SeriesLabelPosition::UpperRight
+        ));
+        // Flat lines across the top and the bottom: the axis is raised for the box.
+        let flat = vec![vec![(0.0, 0.9), (1.0, 0.9)], vec![(0.0, 0.05), (1.0, 0.05)]];
+        let (corner, headroom) = legend_place(&flat, 3);
+        assert!(covers(&corner, &SeriesLabelPosition::UpperRight));
+        let height = (22.0 * 3.0 + 20.0) / 245.0;
+        assert!(0.9 / headroom <= 1.0 - height + 1e-12 && headroom > 1.0);
+    }
 }

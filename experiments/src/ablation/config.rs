@@ -409,7 +409,8 @@ mod tests {
     }
 
     /// The post-training study's rows are the main table's `ours` and `pi0-like` at the
-    /// full preset, post-trained twice as long (and `ours` with seeds 1 and 2).
+    /// full preset, post-trained twice as long (and `ours`, with and without the
+    /// intention point, with seeds 1 and 2).
     #[test]
     fn the_post_training_study_changes_only_its_length_and_seed() {
         let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
@@ -440,9 +441,12 @@ mod tests {
             config.run.name = main_row.run.name.clone();
             config.train.steps = main_row.train.steps;
             config.train.keep_every = main_row.train.keep_every;
+            let point = variant.name.contains("intention point");
+            assert_eq!(config.model.intention_point, point, "{}", variant.name);
+            config.model.intention_point = false;
             assert_eq!(config, main_row, "{}", variant.name);
         }
-        assert_eq!(seeds, [0, 0, 1, 2]);
+        assert_eq!(seeds, [0, 0, 1, 2, 0, 1, 2]);
     }
 
     #[test]

@@ -340,33 +340,45 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// Each variant of the study `file` at the full preset, beside the main table's row it
+    /// varies (`ours` for the `ours...` rows, else `pi0-like`), both as merged configs.
+    fn beside_main_rows(file: &str) -> Vec<(String, ExperimentConfig, ExperimentConfig)> {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let main = AblationConfig::load(&configs.join("ablation.toml")).unwrap();
+        let study = AblationConfig::load(&configs.join(file)).unwrap();
+        let registry = vlia_embodiments::builtin_registry();
+        let (_, full) = study.preset(None).unwrap();
+        let (_, main_full) = main.preset(Some("full")).unwrap();
+        assert_eq!(full, main_full, "{file} runs the full preset");
+        study
+            .variants
+            .iter()
+            .map(|variant| {
+                let row = if variant.name.starts_with("ours") {
+                    "ours"
+                } else {
+                    "pi0-like (no intention)"
+                };
+                let same = main.variants.iter().find(|v| v.name == row).unwrap();
+                (
+                    variant.name.clone(),
+                    study.variant_config(variant, full, &registry).unwrap(),
+                    main.variant_config(same, main_full, &registry).unwrap(),
+                )
+            })
+            .collect()
+    }
+
     /// The seed study's rows are the main table's `ours` and `pi0-like` at the full preset
     /// with nothing but the run seed changed.
     #[test]
     fn the_seed_study_changes_only_the_seed() {
-        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
-        let main = AblationConfig::load(&configs.join("ablation.toml")).unwrap();
-        let study = AblationConfig::load(&configs.join("ablation_seeds.toml")).unwrap();
-        let registry = vlia_embodiments::builtin_registry();
-        let (_, full) = study.preset(None).unwrap();
-        let (_, main_full) = main.preset(Some("full")).unwrap();
-        assert_eq!(full, main_full, "the study runs the full preset");
-        let main_row = |name: &str| {
-            let variant = main.variants.iter().find(|v| v.name == name).unwrap();
-            main.variant_config(variant, main_full, &registry).unwrap()
-        };
         let mut seeds = Vec::new();
-        for variant in &study.variants {
-            let mut config = study.variant_config(variant, full, &registry).unwrap();
-            let row = if variant.name.starts_with("ours") {
-                "ours"
-            } else {
-                "pi0-like (no intention)"
-            };
+        for (name, mut config, main_row) in beside_main_rows("ablation_seeds.toml") {
             seeds.push(config.run.seed);
-            config.run.seed = 0;
-            config.run.name = slug(row);
-            assert_eq!(config, main_row(row), "{}", variant.name);
+            config.run.seed = main_row.run.seed;
+            config.run.name = main_row.run.name.clone();
+            assert_eq!(config, main_row, "{name}");
         }
         assert_eq!(seeds, [1, 2, 1, 2]);
     }
@@ -413,38 +425,18 @@ mod tests {
     /// intention point, with seeds 1 and 2).
     #[test]
     fn the_post_training_study_changes_only_its_length_and_seed() {
-        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
-        let main = AblationConfig::load(&configs.join("ablation.toml")).unwrap();
-        let study = AblationConfig::load(&configs.join("ablation_post_training.toml")).unwrap();
-        let registry = vlia_embodiments::builtin_registry();
-        let (_, full) = study.preset(None).unwrap();
-        let (_, main_full) = main.preset(Some("full")).unwrap();
-        assert_eq!(full, main_full, "the study runs the full preset");
         let mut seeds = Vec::new();
-        for variant in &study.variants {
-            let mut config = study.variant_config(variant, full, &registry).unwrap();
-            let row = if variant.name.starts_with("ours") {
-                "ours"
-            } else {
-                "pi0-like (no intention)"
-            };
-            let same = main.variants.iter().find(|v| v.name == row).unwrap();
-            let main_row = main.variant_config(same, main_full, &registry).unwrap();
-            assert_eq!(
-                config.train.steps,
-                2 * main_row.train.steps,
-                "{}",
-                variant.name
-            );
+        for (name, mut config, main_row) in beside_main_rows("ablation_post_training.toml") {
+            assert_eq!(config.train.steps, 2 * main_row.train.steps, "{name}");
+            let point = name.contains("intention point");
+            assert_eq!(config.model.intention_point, point, "{name}");
             seeds.push(config.run.seed);
             config.run.seed = main_row.run.seed;
             config.run.name = main_row.run.name.clone();
             config.train.steps = main_row.train.steps;
             config.train.keep_every = main_row.train.keep_every;
-            let point = variant.name.contains("intention point");
-            assert_eq!(config.model.intention_point, point, "{}", variant.name);
             config.model.intention_point = false;
-            assert_eq!(config, main_row, "{}", variant.name);
+            assert_eq!(config, main_row, "{name}");
         }
         assert_eq!(seeds, [0, 0, 1, 2, 0, 1, 2]);
     }

@@ -61,7 +61,10 @@ fn key(config: &ExperimentConfig) -> Result<String> {
     Ok(value.to_string())
 }
 
-/// Settings that change nothing about the weights training produces.
+/// Settings that change nothing about the weights training produces. Not built on
+/// `vlia_train::trainer::training_part`, which also clears `run.output_dir` and
+/// `[train.distributed]`: the pre-training folders' hashes have always included them, so
+/// that would rename every finished pre-training.
 fn without_inference_settings(mut c: ExperimentConfig) -> ExperimentConfig {
     let defaults = ModelConfig::default();
     c.model.cot = defaults.cot;

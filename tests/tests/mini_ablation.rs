@@ -223,6 +223,25 @@ fn the_shipped_ablation_runs_in_miniature() {
         );
     }
     assert!(table.contains("Intention transfer by split"), "{table}");
+    assert!(
+        table.contains("What the first predicted gaze looks at, by split"),
+        "{table}"
+    );
+    // Each split's first gazes lie nearest to one of the scene's objects or the plate.
+    let ours = results["variants"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|v| v["name"] == "ours")
+        .unwrap();
+    for split in ours["report"]["closed_loop"].as_array().unwrap() {
+        let shares = &split["transfer"]["looked_at"];
+        let total: f64 = ["named_object", "other_object", "plate"]
+            .iter()
+            .map(|k| shares[k].as_f64().unwrap())
+            .sum();
+        assert!((total - 1.0).abs() < 1e-9, "{split}");
+    }
     assert!(outcome.root.join("figures/success_rates.png").exists());
     // The shipped file asks for one rollout video per split and a counterfactual pair;
     // results.md links each, relative to its own folder.

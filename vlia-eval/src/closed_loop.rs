@@ -8,7 +8,7 @@ use vlia_core::gaze::gaze_error_percent;
 use vlia_core::normalization::DatasetStats;
 use vlia_core::{ImageSize, Policy};
 use vlia_heads::vlia::Vlia;
-use vlia_sim::eval::{ClosedLoopConfig, SplitResult, evaluate_split};
+use vlia_sim::eval::{ClosedLoopConfig, LookedAt, SplitResult, evaluate_split};
 use vlia_sim::scene::Split;
 use vlia_sim::world::GazeWorld;
 
@@ -55,6 +55,19 @@ pub struct TransferSummary {
     pub median_error_percent: f64,
     /// Share of episodes whose predicted gaze is within 10% of the diagonal of the object.
     pub within_10_percent: f64,
+    /// What the first predicted gaze looks at (`None` in results written before it was
+    /// scored): where the intention goes when it misses.
+    #[serde(default)]
+    pub looked_at: Option<LookedAtShares>,
+}
+
+/// Shares of episodes whose first predicted gaze is nearest to the instructed object, to
+/// another object, or to the plate (of the scene's objects and the plate).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LookedAtShares {
+    pub named_object: f64,
+    pub other_object: f64,
+    pub plate: f64,
 }
 
 /// Trials of `split` in the config.
@@ -178,26 +191,37 @@ pub fn summarise(results: &[SplitResult], transfer_size: Option<ImageSize>) -> V
 /// Intention transfer over the first query of every episode (`None` when the policy
 /// predicted no gaze, e.g. with CoT off).
 pub fn transfer(results: &[SplitResult], size: ImageSize) -> Option<TransferSummary> {
-    let errors: Vec<f64> = results
+    let scored: Vec<(f64, Option<LookedAt>)> = results
         .iter()
         .flat_map(|r| r.episodes.iter())
-        .filter_map(|e| e.intention.first())
-        .filter_map(|record| {
-            record
-                .oracle
-                .target
-                .map(|t| f64::from(gaze_error_percent(record.predicted, t, size)))
+        .filter_map(|e| Some((e.intention.first()?, &e.first_frame)))
+        .filter_map(|(record, layout)| {
+            record.oracle.target.map(|t| {
+                (
+                    f64::from(gaze_error_percent(record.predicted, t, size)),
+                    layout.looked_at(record.predicted),
+                )
+            })
         })
         .collect();
-    if errors.is_empty() {
+    if scored.is_empty() {
         return None;
     }
-    let n = errors.len();
+    let n = scored.len();
+    let share =
+        |what: LookedAt| scored.iter().filter(|(_, l)| *l == Some(what)).count() as f64 / n as f64;
+    let looked_at = LookedAtShares {
+        named_object: share(LookedAt::NamedObject),
+        other_object: share(LookedAt::OtherObject),
+        plate: share(LookedAt::Plate),
+    };
+    let errors: Vec<f64> = scored.iter().map(|(e, _)| *e).collect();
     Some(TransferSummary {
         episodes: n,
         mean_error_percent: errors.iter().sum::<f64>() / n as f64,
         within_10_percent: errors.iter().filter(|&&e| e <= 10.0).count() as f64 / n as f64,
         median_error_percent: median(errors)?,
+        looked_at: Some(looked_at),
     })
 }
 

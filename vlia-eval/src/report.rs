@@ -241,9 +241,18 @@ impl EvalReport {
             }
         ));
         for split in &self.closed_loop {
-            let transfer = split.transfer.as_ref().map_or("n/a".to_string(), |t| {
-                format!("{:.1}%", t.median_error_percent)
-            });
+            let transfer =
+                split
+                    .transfer
+                    .as_ref()
+                    .map_or("n/a".to_string(), |t| match t.looked_at {
+                        Some(l) => format!(
+                            "{:.1}% (named object {:.0}%)",
+                            t.median_error_percent,
+                            100.0 * l.named_object
+                        ),
+                        None => format!("{:.1}%", t.median_error_percent),
+                    });
             s.push_str(&format!(
                 "| {} | {} | {} | {:.1} | {:.0} | {transfer} |\n",
                 split.split,
@@ -261,6 +270,14 @@ impl EvalReport {
                 t.median_error_percent,
                 100.0 * t.within_10_percent
             ));
+            if let Some(l) = t.looked_at {
+                s.push_str(&format!(
+                    "The first predicted gaze lies nearest to the named object in {:.0}% of the episodes, to another object in {:.0}%, to the plate in {:.0}%.\n",
+                    100.0 * l.named_object,
+                    100.0 * l.other_object,
+                    100.0 * l.plate
+                ));
+            }
         }
         if let Some(c) = &self.counterfactual {
             s.push_str(&format!(

@@ -5,6 +5,7 @@
 
 use nalgebra::Point3;
 
+use vlia_core::gaze::nearest_candidate;
 use vlia_core::{CoreError, GazePoint, Observation, Policy, Result};
 use vlia_embodiments::aloha::Aloha;
 
@@ -61,6 +62,53 @@ pub struct IntentionRecord {
     pub oracle: OracleIntention,
 }
 
+/// Where the scene's objects and the plate appear in the head camera on an episode's
+/// first frame, before anything has moved: which of them the first predicted gaze
+/// points at.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FirstFrameLayout {
+    /// Each object's projection, in the scene's order (`None` behind the camera).
+    pub objects: Vec<Option<GazePoint>>,
+    /// The instructed object's index in `objects`.
+    pub target: usize,
+    pub plate: Option<GazePoint>,
+}
+
+/// What a gaze point is taken to look at: the nearest of the scene's objects and the
+/// plate, as the offline *named object chosen* scores human frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LookedAt {
+    NamedObject,
+    OtherObject,
+    Plate,
+}
+
+impl FirstFrameLayout {
+    pub fn of(sim: &RobotSim, renderer: &Renderer) -> Self {
+        let project = head_camera_projection(sim.aloha(), renderer);
+        FirstFrameLayout {
+            objects: sim.object_positions().iter().map(|&p| project(p)).collect(),
+            target: sim.scene().target,
+            plate: project(sim.scene().plate),
+        }
+    }
+
+    /// What `gaze` looks at (`None` when nothing projects into the image plane).
+    pub fn looked_at(&self, gaze: GazePoint) -> Option<LookedAt> {
+        let mut candidates = self.objects.clone();
+        candidates.push(self.plate);
+        nearest_candidate(gaze, &candidates).map(|i| {
+            if i == self.target {
+                LookedAt::NamedObject
+            } else if i == self.objects.len() {
+                LookedAt::Plate
+            } else {
+                LookedAt::OtherObject
+            }
+        })
+    }
+}
+
 /// How one episode went.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeResult {
@@ -74,6 +122,8 @@ pub struct EpisodeResult {
     pub closest_approach_m: f64,
     /// Every gaze the policy predicted, with the oracle of that frame.
     pub intention: Vec<IntentionRecord>,
+    /// The objects and the plate in the head camera at the start.
+    pub first_frame: FirstFrameLayout,
     /// Every step, where it was asked for.
     pub trace: Option<EpisodeTrace>,
 }
@@ -111,12 +161,20 @@ pub fn project_oracle(
     target: Point3<f64>,
     plate: Point3<f64>,
 ) -> OracleIntention {
-    let camera_from_world = aloha.rig().world_from_camera.inverse();
-    let project = |p: Point3<f64>| renderer.intrinsics().project(&(camera_from_world * p));
+    let project = head_camera_projection(aloha, renderer);
     OracleIntention {
         target: project(target),
         plate: project(plate),
     }
+}
+
+/// World points into the robot's head-camera pixels.
+fn head_camera_projection<'a>(
+    aloha: &Aloha,
+    renderer: &'a Renderer,
+) -> impl Fn(Point3<f64>) -> Option<GazePoint> + 'a {
+    let camera_from_world = aloha.rig().world_from_camera.inverse();
+    move |p| renderer.intrinsics().project(&(camera_from_world * p))
 }
 
 /// Projects the target object and the plate into the robot's head camera.
@@ -184,6 +242,7 @@ pub fn run_episode(
         config.sim,
     );
     policy.reset();
+    let first_frame = FirstFrameLayout::of(&sim, renderer);
     let mut intention = Vec::new();
     let mut grasped_target = false;
     let mut closest_approach_m = sim.pinch_to_target()?;
@@ -251,6 +310,7 @@ pub fn run_episode(
         grasped_target,
         closest_approach_m,
         intention,
+        first_frame,
         trace,
     })
 }

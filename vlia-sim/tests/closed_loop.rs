@@ -1,13 +1,13 @@
 //! The closed-loop evaluator with the scripted expert (must succeed) and a random policy
-//! (must not), on seeded scenes of every split.
+//! (must not), on seeded scenes of every split, and what it records of the intention.
 
-use vlia_core::{ImageSize, LayoutKind, Policy, PolicyError, PolicyOutput};
+use vlia_core::{GazePoint, ImageSize, LayoutKind, Policy, PolicyError, PolicyOutput};
 use vlia_embodiments::aloha::Aloha;
-use vlia_sim::eval::{ClosedLoopConfig, evaluate_split};
+use vlia_sim::eval::{ClosedLoopConfig, LookedAt, evaluate_split, project_oracle};
 use vlia_sim::expert::ScriptedExpert;
 use vlia_sim::random_policy::RandomPolicy;
 use vlia_sim::render::Renderer;
-use vlia_sim::scene::Split;
+use vlia_sim::scene::{Scene, Split};
 use vlia_sim::sim::RobotSim;
 
 const TRIALS: usize = 20;
@@ -97,11 +97,63 @@ fn a_policy_that_holds_still_keeps_its_start_distance() {
     })
     .unwrap();
     for (i, e) in result.episodes.iter().enumerate() {
-        let scene = vlia_sim::scene::Scene::robot(40 + i as u64, Split::Id);
+        let scene = Scene::robot(40 + i as u64, Split::Id);
         let sim = RobotSim::new(scene, Aloha::new(LayoutKind::ZeroPad), config.sim);
         let start = sim.pinch_to_target().unwrap();
         assert!(!e.grasped_target);
         assert!(start > 0.1, "start distance {start} m");
         assert!((e.closest_approach_m - start).abs() < 1e-9);
     }
+}
+
+#[test]
+fn an_episode_records_which_object_its_first_gaze_looks_at() {
+    // A still policy that gazes at one chosen point of its scene's first frame: the
+    // named object, another object or the plate, each projected independently here.
+    struct LooksAt(GazePoint);
+    impl Policy for LooksAt {
+        fn infer(&mut self, o: &vlia_core::Observation) -> Result<PolicyOutput, PolicyError> {
+            Ok(PolicyOutput {
+                actions: vec![o.state.clone(); 16],
+                gaze: Some(self.0),
+            })
+        }
+    }
+    let config = ClosedLoopConfig {
+        max_steps: 8,
+        ..ClosedLoopConfig::default()
+    };
+    let mut renderer = renderer();
+    let aloha = Aloha::new(LayoutKind::ZeroPad);
+    let mut kinds = Vec::new();
+    for split in [Split::Id, Split::OodPosition] {
+        for seed in 60..66 {
+            let scene = Scene::robot(seed, split);
+            let project = |p| project_oracle(&aloha, &renderer, p, scene.plate).target;
+            let objects: Vec<_> = scene.objects.iter().map(|o| project(o.position)).collect();
+            let other = (0..objects.len()).find(|&i| i != scene.target);
+            let mut looks = vec![(objects[scene.target], LookedAt::NamedObject)];
+            looks.push((project(scene.plate), LookedAt::Plate));
+            if let Some(i) = other {
+                looks.push((objects[i], LookedAt::OtherObject));
+            }
+            for (point, expected) in looks {
+                let point = point.expect("every object projects into the head camera");
+                let result = evaluate_split(split, 1, seed, &config, &mut renderer, &mut |_| {
+                    Ok(Box::new(LooksAt(point)) as Box<dyn Policy>)
+                })
+                .unwrap();
+                let layout = &result.episodes[0].first_frame;
+                assert_eq!(layout.objects, objects, "{split:?} scene {seed}");
+                assert_eq!(layout.target, scene.target);
+                let first = result.episodes[0].intention[0].predicted;
+                assert_eq!(layout.looked_at(first), Some(expected), "{split:?} {seed}");
+                kinds.push(expected);
+            }
+        }
+    }
+    assert!(
+        kinds.contains(&LookedAt::OtherObject),
+        "no scene with two objects"
+    );
 }

@@ -13,6 +13,7 @@ use crate::ablation::comparisons::{self, Comparison};
 use crate::ablation::config::AblationConfig;
 use crate::ablation::gates::{self, Gate};
 use crate::ablation::variant::VariantResult;
+use vlia_eval::closed_loop::TransferSummary;
 use vlia_eval::figures::{RateBar, grouped_rates};
 use vlia_train::error::{Result, RunError};
 
@@ -321,7 +322,7 @@ pub fn write(
 
 /// The intention transfer of each split's episodes, for the variants that predict a gaze:
 /// whether the intention holds where a split moves the scene (a new position, object or
-/// background).
+/// background), and what it looks at where it misses.
 fn transfer_by_split(s: &mut String, results: &AblationResults) {
     let predicting: Vec<_> = results
         .variants
@@ -337,23 +338,45 @@ fn transfer_by_split(s: &mut String, results: &AblationResults) {
         .iter()
         .map(|c| c.split.as_str())
         .collect();
-    s.push_str("\nIntention transfer by split: the median error of the gaze predicted on each episode's first robot frame (% of the diagonal; the share within 10% in brackets).\n\n| variant |");
-    for split in &splits {
-        s.push_str(&format!(" {split} |"));
-    }
-    s.push_str(&format!("\n|---|{}\n", "---|".repeat(splits.len())));
-    for v in predicting {
-        s.push_str(&format!("| {} |", v.name));
-        for c in &v.report.closed_loop {
-            let cell = c.transfer.as_ref().map_or("n/a".to_string(), |t| {
+    let table =
+        |s: &mut String, caption: &str, cell: &dyn Fn(&TransferSummary) -> Option<String>| {
+            s.push_str(&format!("\n{caption}\n\n| variant |"));
+            for split in &splits {
+                s.push_str(&format!(" {split} |"));
+            }
+            s.push_str(&format!("\n|---|{}\n", "---|".repeat(splits.len())));
+            for v in &predicting {
+                s.push_str(&format!("| {} |", v.name));
+                for c in &v.report.closed_loop {
+                    let text = c.transfer.as_ref().and_then(cell);
+                    s.push_str(&format!(" {} |", text.as_deref().unwrap_or("n/a")));
+                }
+                s.push('\n');
+            }
+        };
+    table(
+        s,
+        "Intention transfer by split: the median error of the gaze predicted on each episode's first robot frame (% of the diagonal; the share within 10% in brackets).",
+        &|t| {
+            Some(format!(
+                "{:.1}% ({:.0}%)",
+                t.median_error_percent,
+                100.0 * t.within_10_percent
+            ))
+        },
+    );
+    table(
+        s,
+        "What the first predicted gaze looks at, by split: the share of episodes in which it lies nearest to the named object / another object / the plate.",
+        &|t| {
+            t.looked_at.map(|l| {
                 format!(
-                    "{:.1}% ({:.0}%)",
-                    t.median_error_percent,
-                    100.0 * t.within_10_percent
+                    "{:.0}% / {:.0}% / {:.0}%",
+                    100.0 * l.named_object,
+                    100.0 * l.other_object,
+                    100.0 * l.plate
                 )
-            });
-            s.push_str(&format!(" {cell} |"));
-        }
-        s.push('\n');
-    }
+            })
+        },
+    );
 }

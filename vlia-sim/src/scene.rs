@@ -91,6 +91,33 @@ struct Region {
     y: (f64, f64),
 }
 
+impl Region {
+    fn contains(&self, p: Point3<f64>) -> bool {
+        (self.x.0..=self.x.1).contains(&p.x) && (self.y.0..=self.y.1).contains(&p.y)
+    }
+
+    /// The region mirrored across x = 0.
+    fn mirrored(&self) -> Region {
+        Region {
+            x: (-self.x.1, -self.x.0),
+            y: self.y,
+        }
+    }
+}
+
+/// Where a scene's instructed object stands, by the regions scenes are drawn from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Placement {
+    /// In the robot demonstrations' region (ID and every OOD split but position).
+    RobotRange,
+    /// Closer to the camera than any robot demonstration (half of the OOD-position split).
+    NearCamera,
+    /// Farther to a side than any robot demonstration (the other half).
+    Side,
+    /// Elsewhere in the human clips' wider region.
+    HumanRange,
+}
+
 /// The region robot demonstrations place objects in (and ID evaluation uses).
 const ROBOT_REGION: Region = Region {
     x: (-0.16, 0.16),
@@ -134,6 +161,20 @@ pub enum Audience {
 }
 
 impl Scene {
+    /// Which region the instructed object stands in.
+    pub fn target_placement(&self) -> Placement {
+        let p = self.target_object().position;
+        if ROBOT_REGION.contains(p) {
+            Placement::RobotRange
+        } else if OOD_NEAR.contains(p) {
+            Placement::NearCamera
+        } else if OOD_SIDE.contains(p) || OOD_SIDE.mirrored().contains(p) {
+            Placement::Side
+        } else {
+            Placement::HumanRange
+        }
+    }
+
     /// The robot-side scene of `split` for `seed` (demonstrations use [`Split::Id`]).
     pub fn robot(seed: u64, split: Split) -> Scene {
         Self::sample(seed, split, Audience::Robot)
@@ -382,26 +423,20 @@ mod tests {
 
     #[test]
     fn splits_change_the_factor_they_name() {
+        let mut placements = std::collections::BTreeSet::new();
         for seed in 0..50 {
             let id = Scene::robot(seed, Split::Id);
             assert!(id.objects.iter().all(|o| o.kind.in_robot_data()));
             assert!(ID_TABLES.contains(&id.table));
-            let t = id.target_object().position;
+            assert_eq!(id.target_placement(), Placement::RobotRange);
+            let pos = Scene::robot(seed, Split::OodPosition);
+            let placement = pos.target_placement();
             assert!(
-                t.x >= ROBOT_REGION.x.0
-                    && t.x <= ROBOT_REGION.x.1
-                    && t.y >= ROBOT_REGION.y.0
-                    && t.y <= ROBOT_REGION.y.1
+                matches!(placement, Placement::NearCamera | Placement::Side),
+                "{placement:?} at {:?}",
+                pos.target_object().position
             );
-
-            let pos = Scene::robot(seed, Split::OodPosition)
-                .target_object()
-                .position;
-            let in_robot_region = pos.x >= ROBOT_REGION.x.0
-                && pos.x <= ROBOT_REGION.x.1
-                && pos.y >= ROBOT_REGION.y.0
-                && pos.y <= ROBOT_REGION.y.1;
-            assert!(!in_robot_region, "{pos:?}");
+            placements.insert(format!("{placement:?}"));
 
             assert!(
                 !Scene::robot(seed, Split::OodObject)
@@ -413,6 +448,8 @@ mod tests {
             assert!(Scene::robot(seed, Split::Distractors).objects.len() >= 3);
             assert!(Scene::robot(seed, Split::Lighting).lighting.direction.z < 0.5);
         }
+        // Both halves of the OOD-position split occur.
+        assert_eq!(placements.len(), 2, "{placements:?}");
     }
 
     #[test]

@@ -96,12 +96,16 @@ fn first_frames(trained: &TrainedPolicy) -> Vec<FirstFrame> {
 /// quarter of the scenes. A trained policy's chunk either follows the expert (the right
 /// arm: 0.02-0.2 away) or reaches with the other arm (about 0.9, beyond holding still's
 /// 0.67); GazeWorld's random policy is 4-6 away in every scene. Measured on these
-/// files: `ours` follows in 18 of 20 scenes, `pi0-like` in 9.
+/// files: `ours` follows in 17 of 20 scenes, `pi0-like` in 10.
 fn follows_the_expert(frames: &[FirstFrame]) {
     let followed = frames
         .iter()
         .filter(|f| f.to_expert < f.still_to_expert)
         .count();
+    eprintln!(
+        "first chunk nearer to the expert's than holding still: {followed} of {} scenes",
+        frames.len()
+    );
     assert!(
         4 * followed >= frames.len(),
         "the first chunk is nearer to the expert's than holding still in {followed} of {} scenes",
@@ -151,6 +155,7 @@ fn published_ours_looks_at_the_named_object_and_acts() {
     assert_eq!(pairs.len(), frames.len(), "a gaze on every first frame");
     let predicted = median(pairs.iter().map(|&(p, t)| distance(p, t)).collect()).unwrap();
     let guessed = median(pairs.iter().map(|&(_, t)| distance(centre, t)).collect()).unwrap();
+    eprintln!("median first-frame gaze error {predicted:.1} px, centre guess {guessed:.1} px");
     assert!(
         predicted < 0.5 * guessed,
         "median gaze error {predicted:.1} px against the centre guess's {guessed:.1} px"

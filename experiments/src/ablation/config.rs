@@ -282,8 +282,9 @@ mod tests {
         assert!(message.contains("no variant `theirs`"), "{message}");
     }
 
-    /// The wrist-camera study extends the main ablation: its base and presets (and a
-    /// preset of its own), its own rows, each a valid config.
+    /// The wrist-camera study extends the main ablation: its base and presets (its full
+    /// preset at half the post-training, and a preset of its own), its own rows, each a
+    /// valid config.
     #[test]
     fn an_ablation_extends_another_files_base_and_presets() {
         let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
@@ -291,7 +292,14 @@ mod tests {
         let study = AblationConfig::load(&configs.join("ablation_wrist_cameras.toml")).unwrap();
         assert_eq!(study.base, main.base);
         for (name, preset) in &main.presets {
-            assert_eq!(study.presets.get(name), Some(preset), "preset `{name}`");
+            let mut expected = preset.clone();
+            if name == "full" {
+                let train = expected.get_mut("train").and_then(|t| t.as_table_mut());
+                train
+                    .unwrap()
+                    .insert("steps".into(), toml::Value::Integer(8000));
+            }
+            assert_eq!(study.presets.get(name), Some(&expected), "preset `{name}`");
         }
         assert!(study.presets.contains_key("budget"));
         assert_eq!(study.variants.len(), 4);
@@ -303,7 +311,8 @@ mod tests {
             assert_eq!(config.world.cameras.len(), if wrist { 2 } else { 0 });
             assert_eq!(config.model.views().len(), config.world.cameras.len());
         }
-        // The rows without wrist cameras are the main table's rows of the same names.
+        // The rows without wrist cameras are the main table's rows of the same names, at
+        // half the post-training.
         let (_, main_full) = main.preset(Some("full")).unwrap();
         let one_camera: Vec<_> = study
             .variants
@@ -317,9 +326,11 @@ mod tests {
                 .iter()
                 .find(|v| v.name == variant.name)
                 .unwrap();
+            let mut main_row = main.variant_config(same, main_full, &registry).unwrap();
+            main_row.train.steps /= 2;
             assert_eq!(
                 study.variant_config(variant, full, &registry).unwrap(),
-                main.variant_config(same, main_full, &registry).unwrap(),
+                main_row,
                 "{}",
                 variant.name
             );
@@ -421,24 +432,28 @@ mod tests {
     }
 
     /// The post-training study's rows are the main table's `ours` and `pi0-like` at the
-    /// full preset, post-trained twice as long (and `ours`, with and without the
-    /// intention point, with seeds 1 and 2).
+    /// full preset, post-trained half as long with seeds 0-2, and `ours` with the
+    /// intention point at the main table's length with the same seeds.
     #[test]
     fn the_post_training_study_changes_only_its_length_and_seed() {
         let mut seeds = Vec::new();
         for (name, mut config, main_row) in beside_main_rows("ablation_post_training.toml") {
-            assert_eq!(config.train.steps, 2 * main_row.train.steps, "{name}");
             let point = name.contains("intention point");
+            let steps = if point {
+                main_row.train.steps
+            } else {
+                main_row.train.steps / 2
+            };
+            assert_eq!(config.train.steps, steps, "{name}");
             assert_eq!(config.model.intention_point, point, "{name}");
             seeds.push(config.run.seed);
             config.run.seed = main_row.run.seed;
             config.run.name = main_row.run.name.clone();
             config.train.steps = main_row.train.steps;
-            config.train.keep_every = main_row.train.keep_every;
             config.model.intention_point = false;
             assert_eq!(config, main_row, "{name}");
         }
-        assert_eq!(seeds, [0, 0, 1, 2, 0, 1, 2]);
+        assert_eq!(seeds, [0, 1, 2, 0, 1, 2, 0, 1, 2]);
     }
 
     #[test]

@@ -64,9 +64,10 @@ fn main() -> Result<(), String> {
                 .gaze
                 .ok_or("the policy predicted no gaze on a robot frame")?;
             let layout = FirstFrameLayout::of(&sim, &renderer);
-            let target = sim.object_positions()[scene.target];
+            let target = sim.object_positions()[layout.target];
             let eye = sim.aloha().rig().world_from_camera.translation.vector;
-            let object_to_plate_px = match (layout.objects[scene.target], layout.plate) {
+            let object = layout.objects[layout.target];
+            let object_to_plate_px = match (object, layout.plate) {
                 (Some(o), Some(p)) => f64::from(o.distance(p)),
                 _ => f64::NAN,
             };
@@ -75,7 +76,7 @@ fn main() -> Result<(), String> {
                 placement: scene.target_placement(),
                 camera_distance_m: (target.coords - eye).norm(),
                 object_to_plate_px,
-                object_to_border_px: layout.objects[scene.target].map_or(f64::NAN, |o| {
+                object_to_border_px: object.map_or(f64::NAN, |o| {
                     let size = f64::from(config.world.image_size);
                     let (x, y) = (f64::from(o.x), f64::from(o.y));
                     x.min(y).min(size - x).min(size - y)

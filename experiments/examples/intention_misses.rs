@@ -19,6 +19,7 @@ use vlia_core::gaze::gaze_error_percent;
 use vlia_core::{GazePoint, Hand, ImageSize, LayoutKind, Policy};
 use vlia_embodiments::aloha::Aloha;
 use vlia_eval::offline::{held_out_world, predict};
+use vlia_sim::bodies::scene_bodies;
 use vlia_sim::eval::{FirstFrameLayout, LookedAt, observe};
 use vlia_sim::human_demo::ClipPhase;
 use vlia_sim::scene::{Audience, Placement, Scene, Split};
@@ -29,6 +30,9 @@ use vlia_train::TrainedPolicy;
 /// One test scene's first frame.
 struct FirstGaze {
     looked_at: Option<LookedAt>,
+    /// What the first gaze looks at when the frame is rendered without the robot's arms
+    /// (a diagnostic: is it the arms in view that turn the gaze?).
+    looked_at_without_arms: Option<LookedAt>,
     placement: Placement,
     /// The instructed object's distance from the head camera, metres.
     camera_distance_m: f64,
@@ -82,6 +86,18 @@ fn main() -> Result<(), String> {
                 .gaze
                 .ok_or("the policy predicted no gaze on a robot frame")?;
             let layout = FirstFrameLayout::of(&sim, &renderer);
+            let mut without_arms = observation.clone();
+            without_arms.image = renderer.render(
+                &scene.stage(),
+                &scene_bodies(&scene, sim.object_positions()),
+                &sim.aloha().rig().world_from_camera,
+            );
+            policy.reset();
+            let gaze_without_arms = policy
+                .infer(&without_arms)
+                .map_err(|e| e.to_string())?
+                .gaze
+                .ok_or("the policy predicted no gaze on a robot frame")?;
             let target = sim.object_positions()[layout.target];
             let eye = sim.aloha().rig().world_from_camera.translation.vector;
             let object = layout.objects[layout.target];
@@ -105,6 +121,7 @@ fn main() -> Result<(), String> {
             }
             gazes.push(FirstGaze {
                 looked_at: layout.looked_at(gaze),
+                looked_at_without_arms: layout.looked_at(gaze_without_arms),
                 placement: scene.target_placement(),
                 camera_distance_m: (target.coords - eye).norm(),
                 object_to_plate_px,
@@ -271,9 +288,9 @@ fn band_of(border_px: f64) -> usize {
 fn report(split: Split, gazes: &[FirstGaze]) {
     println!("\n{} ({} scenes)", split.name(), gazes.len());
     println!(
-        "| object placement | scenes | first gaze on the named object | on another object | on the plate | object's distance from the camera, m | object to plate, px | object to the image border, px (min) | object to the nearer gripper, px (min) |"
+        "| object placement | scenes | first gaze on the named object | on another object | on the plate | object's distance from the camera, m | object to plate, px | object to the image border, px (min) | object to the nearer gripper, px (min) | arms hidden: on the named object / another / the plate |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for placement in [
         Placement::RobotRange,
         Placement::NearCamera,
@@ -286,9 +303,15 @@ fn report(split: Split, gazes: &[FirstGaze]) {
         }
         let n = these.len() as f64;
         let count = |kind| these.iter().filter(|g| g.looked_at == Some(kind)).count();
+        let count_without_arms = |kind| {
+            these
+                .iter()
+                .filter(|g| g.looked_at_without_arms == Some(kind))
+                .count()
+        };
         let mean = |f: &dyn Fn(&FirstGaze) -> f64| these.iter().map(|g| f(g)).sum::<f64>() / n;
         println!(
-            "| {placement:?} | {} | {} | {} | {} | {:.2} | {:.1} | {:.1} ({:.1}) | {:.1} ({:.1}) |",
+            "| {placement:?} | {} | {} | {} | {} | {:.2} | {:.1} | {:.1} ({:.1}) | {:.1} ({:.1}) | {} / {} / {} |",
             these.len(),
             count(LookedAt::NamedObject),
             count(LookedAt::OtherObject),
@@ -299,6 +322,9 @@ fn report(split: Split, gazes: &[FirstGaze]) {
             least(&these, |g| g.object_to_border_px),
             mean(&|g| g.object_to_gripper_px),
             least(&these, |g| g.object_to_gripper_px),
+            count_without_arms(LookedAt::NamedObject),
+            count_without_arms(LookedAt::OtherObject),
+            count_without_arms(LookedAt::Plate),
         );
     }
 }

@@ -298,6 +298,10 @@ mod tests {
                 train
                     .unwrap()
                     .insert("steps".into(), toml::Value::Integer(8000));
+                let model = expected.get_mut("model").and_then(|t| t.as_table_mut());
+                model
+                    .unwrap()
+                    .insert("intention_point".into(), toml::Value::Boolean(false));
             }
             assert_eq!(study.presets.get(name), Some(&expected), "preset `{name}`");
         }
@@ -312,7 +316,7 @@ mod tests {
             assert_eq!(config.model.views().len(), config.world.cameras.len());
         }
         // The rows without wrist cameras are the main table's rows of the same names, at
-        // half the post-training.
+        // half the post-training and without the intention point.
         let (_, main_full) = main.preset(Some("full")).unwrap();
         let one_camera: Vec<_> = study
             .variants
@@ -328,6 +332,7 @@ mod tests {
                 .unwrap();
             let mut main_row = main.variant_config(same, main_full, &registry).unwrap();
             main_row.train.steps /= 2;
+            main_row.model.intention_point = false;
             assert_eq!(
                 study.variant_config(variant, full, &registry).unwrap(),
                 main_row,
@@ -432,28 +437,38 @@ mod tests {
     }
 
     /// The post-training study's rows are the main table's `ours` and `pi0-like` at the
-    /// full preset, post-trained half as long with seeds 0-2, and `ours` with the
-    /// intention point at the main table's length with the same seeds.
+    /// full preset, post-trained half as long with seeds 0-2, and `ours` without the
+    /// intention point at both lengths with the same seeds.
     #[test]
-    fn the_post_training_study_changes_only_its_length_and_seed() {
+    fn the_post_training_study_changes_only_its_length_seed_and_point() {
         let mut seeds = Vec::new();
         for (name, mut config, main_row) in beside_main_rows("ablation_post_training.toml") {
-            let point = name.contains("intention point");
-            let steps = if point {
+            let steps = if name.starts_with("ours (16k") {
                 main_row.train.steps
             } else {
                 main_row.train.steps / 2
             };
             assert_eq!(config.train.steps, steps, "{name}");
-            assert_eq!(config.model.intention_point, point, "{name}");
+            let without_point = name.contains("no intention point");
+            if name.starts_with("ours") {
+                assert!(
+                    main_row.model.intention_point,
+                    "the full preset's `ours` has the point"
+                );
+            }
+            assert_eq!(
+                config.model.intention_point,
+                main_row.model.intention_point && !without_point,
+                "{name}"
+            );
             seeds.push(config.run.seed);
             config.run.seed = main_row.run.seed;
             config.run.name = main_row.run.name.clone();
             config.train.steps = main_row.train.steps;
-            config.model.intention_point = false;
+            config.model.intention_point = main_row.model.intention_point;
             assert_eq!(config, main_row, "{name}");
         }
-        assert_eq!(seeds, [0, 1, 2, 0, 1, 2, 0, 1, 2]);
+        assert_eq!(seeds, [0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2]);
     }
 
     #[test]

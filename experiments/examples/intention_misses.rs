@@ -18,6 +18,7 @@ use nalgebra::Point3;
 use vlia_core::gaze::gaze_error_percent;
 use vlia_core::{GazePoint, Hand, ImageSize, LayoutKind, Policy};
 use vlia_embodiments::aloha::Aloha;
+use vlia_eval::closed_loop::median;
 use vlia_eval::offline::{held_out_world, predict};
 use vlia_sim::bodies::scene_bodies;
 use vlia_sim::eval::{FirstFrameLayout, LookedAt, observe};
@@ -169,10 +170,7 @@ fn human_frames(trained: &TrainedPolicy, held_out_clips: usize) -> Result<(), St
         .map_err(|e| e.to_string())?
         .intrinsics();
     let demo_config = human_demo_config(world);
-    println!(
-        "
-human intention frames (eyes on the named object, hand not yet moving)"
-    );
+    println!("\nhuman intention frames (eyes on the named object, hand not yet moving)");
     println!(
         "| named object to the image border | training on-task frames | training in-the-wild frames |"
     );
@@ -220,8 +218,7 @@ human intention frames (eyes on the named object, hand not yet moving)"
     )
     .map_err(|e| e.to_string())?;
     println!(
-        "
-{held_out_clips} held-out on-task clips, their intention frames (every 4th frame): what the predicted gaze looks at"
+        "\n{held_out_clips} held-out on-task clips, their intention frames (every 4th frame): what the predicted gaze looks at"
     );
     println!(
         "| named object to the image border | frames | on the named object | on another object | on the plate | median error, % of the diagonal |"
@@ -260,14 +257,11 @@ human intention frames (eyes on the named object, hand not yet moving)"
                 image,
             )));
         }
-        errors.sort_by(f64::total_cmp);
-        let median = errors
-            .get(errors.len() / 2)
-            .map_or("n/a".to_string(), |m| format!("{m:.1}%"));
+        let frames = errors.len();
+        let median = median(errors).map_or("n/a".to_string(), |m| format!("{m:.1}%"));
         println!(
-            "| {} | {} | {} | {} | {} | {median} |",
+            "| {} | {frames} | {} | {} | {} | {median} |",
             band_name(*band),
-            errors.len(),
             looked[0],
             looked[1],
             looked[2],
